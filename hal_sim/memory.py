@@ -1,0 +1,158 @@
+"""In-memory devices (``driver = "memory"``), one per kind: the HAL's equivalent of python-can's virtual bus.
+
+They mirror commands to state the way ros2_control's GenericSystem does, let a test inject readings
+(``inject(...)``), record what was sent (``sent``), and can simulate vanished feedback (``fail_reads``).
+They exist so the contract suites and the scheduler run without MuJoCo; experiments use ``driver = "sim"``.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Callable
+
+import numpy as np
+
+from teleimpedance.runtime.hal import (
+    Arm,
+    ArmCommand,
+    ArmState,
+    DataGlove,
+    DeviceUnavailable,
+    DexterousHand,
+    EmgSensor,
+    GloveCommand,
+    GloveState,
+    HandCommand,
+    HandState,
+    HapticStylus,
+    JointLimits,
+    StylusState,
+)
+
+Clock = Callable[[], int]
+
+# Inspire RH56 physical ranges (devices.md §2.4), as joint flexion from fully open: fingers 19°–176.7°
+# mapped to 0..(176.7-19)°, thumb bend 66.6°, thumb rotation 75°.
+INSPIRE_LIKE_UPPER = np.deg2rad([157.7, 157.7, 157.7, 157.7, 66.6, 75.0])
+
+
+class _Recording:
+    """Keeps the newest ``maxlen`` commands a device sent, for assertions in tests."""
+
+    def __init__(self, maxlen: int = 10_000) -> None:
+        self.sent: deque = deque(maxlen=maxlen)
+
+
+class MemoryHand(DexterousHand, _Recording):
+    """Positions follow commanded positions instantly; forces are whatever was injected."""
+
+    def __init__(self, clock: Clock = time.monotonic_ns, safe_mode: str = "open", strict: bool = False) -> None:
+        DexterousHand.__init__(
+            self,
+            limits=JointLimits(np.zeros(6), INSPIRE_LIKE_UPPER.copy()),
+            max_force=10.0,
+            max_torque=0.5,
+            max_speed=np.deg2rad(200.0),
+            force_range=(0.0, 15.0),
+            safe_mode=safe_mode,
+            strict=strict,
+        )
+        _Recording.__init__(self)
+        self._clock = clock
+        self._positions = np.zeros(6)
+        self._forces = np.zeros(6)
+        self.fail_reads = False
+
+    def inject(self, *, positions=None, forces=None) -> None:
+        if positions is not None:
+            self._positions = np.asarray(positions, dtype=float)
+        if forces is not None:
+            self._forces = np.asarray(forces, dtype=float)
+
+    def _read_raw(self) -> HandState:
+        if self.fail_reads:
+            raise DeviceUnavailable("memory hand: feedback stopped (fail_reads=True)")
+        return HandState(self._positions.copy(), np.zeros(6), self._forces.copy(), self._clock())
+
+    def _send(self, cmd: HandCommand) -> None:
+        self.sent.append(cmd)
+        self._positions = cmd.positions.copy()
+
+
+class MemoryEmg(EmgSensor):
+    """Delivers exactly the samples pushed with :meth:`push`."""
+
+    def __init__(self, channels: int = 8, rate_hz: float = 200.0, strict: bool = False) -> None:
+        super().__init__(channels=channels, rate_hz=rate_hz, sample_range=(-128.0, 127.0), strict=strict)
+        self._stamps: list[np.ndarray] = []
+        self._samples: list[np.ndarray] = []
+
+    def push(self, stamps_ns, samples) -> None:
+        self._stamps.append(np.asarray(stamps_ns, dtype=np.int64).reshape(-1))
+        self._samples.append(np.asarray(samples, dtype=np.float64).reshape(-1, self.channels))
+
+    def _read_raw(self):
+        if not self._stamps:
+            return np.zeros(0, np.int64), np.zeros((0, self.channels))
+        stamps, samples = np.concatenate(self._stamps), np.concatenate(self._samples)
+        self._stamps.clear()
+        self._samples.clear()
+        return stamps, samples
+
+
+class MemoryStylus(HapticStylus, _Recording):
+    def __init__(self, clock: Clock = time.monotonic_ns, max_force: float = 7.9, strict: bool = False) -> None:
+        HapticStylus.__init__(self, max_force=max_force, strict=strict)
+        _Recording.__init__(self)
+        self._clock = clock
+        self.position = np.zeros(3)
+        self.rotation = np.eye(3)
+        self.buttons = 0
+
+    def _read_raw(self) -> StylusState:
+        return StylusState(self.position.copy(), self.rotation.copy(), self.buttons, self._clock())
+
+    def _send(self, force: np.ndarray) -> None:
+        self.sent.append(force.copy())
+
+
+class MemoryGlove(DataGlove, _Recording):
+    def __init__(self, clock: Clock = time.monotonic_ns, strict: bool = False) -> None:
+        DataGlove.__init__(self, joints_per_finger=2, strict=strict)
+        _Recording.__init__(self)
+        self._clock = clock
+        self.flexion = np.zeros((5, 2))
+        self.abduction = np.zeros(5)
+
+    def _read_raw(self) -> GloveState:
+        return GloveState(self.flexion.copy(), self.abduction.copy(), self._clock())
+
+    def _send(self, cmd: GloveCommand) -> None:
+        self.sent.append(cmd)
+
+
+class MemoryArm(Arm, _Recording):
+    """The end effector sits exactly at the commanded position (an infinitely fast arm)."""
+
+    def __init__(self, clock: Clock = time.monotonic_ns, strict: bool = False) -> None:
+        Arm.__init__(
+            self,
+            workspace=(np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 0.8])),
+            max_stiffness=np.array([3000.0] * 3 + [300.0] * 3),
+            safe_stiffness=np.array([200.0] * 3 + [20.0] * 3),
+            strict=strict,
+        )
+        _Recording.__init__(self)
+        self._clock = clock
+        self.position = np.array([0.3, 0.0, 0.3])
+        self.rotation = np.eye(3)
+        self.wrench = np.zeros(6)
+
+    def _read_raw(self) -> ArmState:
+        return ArmState(self.position.copy(), self.rotation.copy(), np.zeros(6), self.wrench.copy(), self._clock())
+
+    def _send(self, cmd: ArmCommand) -> None:
+        self.sent.append(cmd)
+        self.position = cmd.position.copy()
+        if cmd.rotation is not None:
+            self.rotation = cmd.rotation.copy()

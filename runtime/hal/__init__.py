@@ -1,0 +1,43 @@
+"""HAL contracts: device kinds, lifecycle, typed errors, readings and commands, and the driver registry.
+
+Everything a driver, fake or task needs is importable from here::
+
+    from teleimpedance.runtime.hal import create, HandCommand, DeviceNotActive
+    hand = create("hand", "sim")
+    hand.configure(); hand.activate()
+    sent = hand.write(HandCommand(positions=hand.limits.lower))
+"""
+from . import flags
+from .arm import Arm, ArmCommand, ArmState
+from .emg import EmgBlock, EmgSensor
+from .errors import (
+    CommandRejected,
+    DeviceError,
+    DeviceFault,
+    DeviceNotActive,
+    DeviceNotReady,
+    DeviceUnavailable,
+    LifecycleError,
+    UnknownDriver,
+)
+from .glove import FINGER_TIP_LOCATION, FINGERS, VIBRATION_LOCATIONS, DataGlove, GloveCommand, GloveState, Vibration
+from .hand import (
+    HAND_CAPABILITIES,
+    HAND_JOINT_NAMES,
+    DexterousHand,
+    HandCommand,
+    HandState,
+    JointLimits,
+)
+from .lifecycle import STATES, Device, State
+from .registry import BUILTIN_DRIVERS, KINDS, available_drivers, create, driver_class, driver_names, register
+from .stylus import HapticStylus, StylusState
+
+__all__ = [
+    "Arm", "ArmCommand", "ArmState", "EmgBlock", "EmgSensor", "CommandRejected", "DeviceError", "DeviceFault",
+    "DeviceNotActive", "DeviceNotReady", "DeviceUnavailable", "LifecycleError", "UnknownDriver",
+    "FINGER_TIP_LOCATION", "FINGERS", "VIBRATION_LOCATIONS", "DataGlove", "GloveCommand", "GloveState",
+    "Vibration", "HAND_CAPABILITIES", "HAND_JOINT_NAMES", "DexterousHand", "HandCommand", "HandState",
+    "JointLimits", "STATES", "Device", "State", "BUILTIN_DRIVERS", "KINDS", "available_drivers", "create",
+    "driver_class", "driver_names", "register", "HapticStylus", "StylusState", "flags",
+]

@@ -1,0 +1,103 @@
+"""The ``Arm`` contract: a Cartesian impedance-controlled arm (the simulated follower arm).
+
+What must hold:
+- ``read()`` returns an :class:`ArmState`: end-effector ``position`` (m, (3,)) and ``rotation`` (3 × 3) in the
+  arm's base frame, ``velocity`` ((6,), m/s then rad/s), measured external ``wrench`` ((6,), N then N·m).
+- ``write(ArmCommand)`` takes a pose target, a stiffness ((6,), N/m then N·m/rad) and optionally a damping
+  ((6,), N·s/m then N·m·s/rad; default critical damping for a unit mass). The position is clipped to the
+  ``workspace`` box, stiffness to ``[0, max_stiffness]``; returns the command actually sent. A NaN is not sent:
+  the fault is counted and the safe command (hold the current pose at ``safe_stiffness``) is sent and returned.
+- The safe action holds the measured pose at ``safe_stiffness``.
+"""
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from . import arrays
+from .errors import CommandRejected
+from .lifecycle import Device
+
+
+@dataclass(frozen=True, slots=True)
+class ArmState:
+    position: np.ndarray  # m, (3,)
+    rotation: np.ndarray  # (3, 3)
+    velocity: np.ndarray  # (6,)
+    wrench: np.ndarray  # (6,)
+    stamp_ns: int
+    flags: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ArmCommand:
+    position: np.ndarray  # m, (3,)
+    rotation: np.ndarray | None = None  # (3, 3); None keeps the current orientation target
+    stiffness: np.ndarray | None = None  # (6,)
+    damping: np.ndarray | None = None  # (6,)
+
+
+class Arm(Device):
+    kind: ClassVar[str] = "arm"
+
+    def __init__(
+        self,
+        *,
+        workspace: tuple[np.ndarray, np.ndarray],
+        max_stiffness: np.ndarray,
+        safe_stiffness: np.ndarray,
+        strict: bool = False,
+    ) -> None:
+        super().__init__(strict=strict)
+        self.workspace = (np.asarray(workspace[0], float), np.asarray(workspace[1], float))
+        self.max_stiffness = np.asarray(max_stiffness, float).reshape(6)
+        self.safe_stiffness = np.asarray(safe_stiffness, float).reshape(6)
+        self._last_state: ArmState | None = None
+        self.last_command: ArmCommand | None = None
+
+    def read(self) -> ArmState:
+        self._require_readable()
+        self._last_state = self._read_raw()
+        return self._last_state
+
+    def write(self, cmd: ArmCommand) -> ArmCommand:
+        self._require_active()
+        try:
+            sent = self.clip(cmd)
+        except arrays.BadValue as exc:
+            message = f"{self._name()}: arm command rejected: {exc}"
+            self.count_fault("command_rejected", message)
+            if self.strict:
+                raise CommandRejected(message) from exc
+            sent = self.safe_command()
+        self._send(sent)
+        self.last_command = sent
+        return sent
+
+    def clip(self, cmd: ArmCommand) -> ArmCommand:
+        pos = np.clip(arrays.vector(cmd.position, 3, "position"), *self.workspace)
+        rot = None if cmd.rotation is None else arrays.finite_array(cmd.rotation, (3, 3), "rotation")
+        k = self.safe_stiffness if cmd.stiffness is None else arrays.vector(cmd.stiffness, 6, "stiffness")
+        k = np.clip(k, 0.0, self.max_stiffness)
+        d = None if cmd.damping is None else np.clip(arrays.vector(cmd.damping, 6, "damping"), 0.0, np.inf)
+        return ArmCommand(pos, rot, k, d)
+
+    def safe_command(self) -> ArmCommand:
+        state = self._last_state if self._last_state is not None else self._read_raw()
+        return ArmCommand(state.position.copy(), state.rotation.copy(), self.safe_stiffness.copy(), None)
+
+    def _safe_action(self) -> None:
+        cmd = self.safe_command()
+        self._send(cmd)
+        self.last_command = cmd
+
+    @abstractmethod
+    def _read_raw(self) -> ArmState:
+        """Newest end-effector state."""
+
+    @abstractmethod
+    def _send(self, cmd: ArmCommand) -> None:
+        """Apply an already clipped impedance target."""

@@ -1,0 +1,45 @@
+"""Typed errors raised at the HAL boundary.
+
+Every error a device raises derives from :class:`DeviceError`, so a daemon can catch one type, run the
+device's safe action, and report the message, which always says what to do next.
+"""
+from __future__ import annotations
+
+
+class DeviceError(RuntimeError):
+    """Base of every error a HAL device raises."""
+
+
+class LifecycleError(DeviceError):
+    """A lifecycle transition was requested from a state that does not allow it."""
+
+
+class DeviceNotActive(LifecycleError):
+    """``write()`` was called on a device that is not in the ``active`` state."""
+
+
+class DeviceNotReady(LifecycleError):
+    """``read()`` was called on a device that is neither ``inactive`` nor ``active``."""
+
+
+class DeviceUnavailable(DeviceError):
+    """The device does not answer: it is unplugged, powered off, or its port vanished."""
+
+
+class DeviceFault(DeviceError):
+    """The device reported a fault of its own (stall, over-current, firmware error)."""
+
+
+class CommandRejected(DeviceError):
+    """A command was malformed (wrong shape, NaN, unknown location) and was not sent.
+
+    Raised only by devices configured with ``strict=True``; by default the device counts the fault,
+    keeps its last safe command and returns what it actually sent.
+    """
+
+
+class UnknownDriver(KeyError):
+    """``create(kind, driver)`` named a kind or driver that is not registered."""
+
+    def __str__(self) -> str:  # KeyError quotes its argument; we want the plain message.
+        return str(self.args[0]) if self.args else ""
