@@ -6,6 +6,5 @@ MODULES: tuple[str, ...] = (
     "teleimpedance.runtime.commands.bench",
     "teleimpedance.runtime.commands.config_cmd",
     "teleimpedance.runtime.commands.devices",
-    "teleimpedance.runtime.commands.run",
     "teleimpedance.runtime.commands.demo",
 )

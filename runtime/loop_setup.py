@@ -1,0 +1,19 @@
+"""Build a scheduler from a rig file's ``[scheduler]`` and ``[rt]`` tables, applying and reporting RT setup."""
+from __future__ import annotations
+
+from .clock import RealClock, VirtualClock
+from .config import RigConfig
+from .rt import RtStep, apply_rt
+from .scheduler import Scheduler
+
+
+def build_scheduler(rig: RigConfig, *, name: str = "loop", apply_rt_setup: bool = True) -> tuple[Scheduler, list[RtStep]]:
+    """A scheduler per the rig file, and the RT steps as applied to the calling thread (empty if virtual)."""
+    sc, rt = rig.scheduler, rig.rt
+    if sc.clock == "virtual":
+        clock = VirtualClock(real_exec_time=True)
+        steps: list[RtStep] = []
+    else:
+        clock = RealClock(spin_ns=sc.spin_us * 1000)
+        steps = apply_rt(**rt.model_dump()) if apply_rt_setup else []
+    return Scheduler(sc.rate_hz, clock, gc_policy=rt.gc, name=name), steps

@@ -1,0 +1,324 @@
+"""Fixed-rate scheduler: absolute deadlines, integer-divisor rate groups, fixed order, measured periods.
+
+How a run goes (one *tick* per base period):
+
+1. Sleep until the tick's absolute deadline (``deadline = start + k·period``; never a relative sleep, so
+   nothing accumulates). Record the wake-up lateness ``wake − deadline``.
+2. If the wake-up is a whole period or more late (the OS held us), the missed ticks are skipped: they are
+   counted in ``missed_deadlines``/``skipped_periods`` and the tick index jumps so rate groups stay on the
+   time grid.
+3. Run every task that is due, in the order they were added. A task added with ``rate_hz = base / d`` is due
+   every ``d`` ticks; it gets the tick's time and its *measured* period (time since its previous run).
+4. Run the hooks (``fn(now_ns)``) in order: the lockstep simulator step goes here, exactly once per tick.
+5. Next deadline = previous + period. If the tick's work ended after that deadline (an overrun), whole periods
+   are skipped until the next deadline lies in the future, and counted; the grid never shifts.
+
+On a :class:`~teleimpedance.runtime.clock.VirtualClock`, sleeping jumps to the deadline, so the loop runs as
+fast as the tasks allow and is deterministic (tests make a task "take time" with ``clock.advance``).
+
+Stopping: ``cycles`` ticks, ``duration_s`` of clock time, :meth:`Scheduler.request_stop` (any thread or a
+signal handler), or Ctrl-C. A task that raises stops the loop in order: every task's ``stop()`` runs, every
+attached device that is active runs its safe action (``deactivate()``), and :class:`TaskFailed` is raised with
+the cause; the statistics stay readable for the report.
+"""
+from __future__ import annotations
+
+import gc
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Literal
+
+from .clock import RealClock, VirtualClock
+from .task import FunctionTask, Task
+from .timing import TaskTiming, TimingStat
+
+GcPolicy = Literal["normal", "disabled", "slack"]
+
+
+class TaskFailed(RuntimeError):
+    """A task raised inside the loop; ``task`` names it and ``__cause__`` is the original exception."""
+
+    def __init__(self, task: str, exc: BaseException) -> None:
+        super().__init__(f"task {task!r} raised {type(exc).__name__}: {exc}")
+        self.task = task
+
+
+@dataclass
+class _Entry:
+    task: Task
+    divisor: int
+    timing: TaskTiming
+    next_due: int = 0
+    last_start: int | None = None
+
+
+@dataclass
+class LoopCounters:
+    """Counters of the whole loop (read them off the loop thread at any time)."""
+
+    ticks: int = 0  # executed ticks
+    overruns: int = 0  # ticks whose work ended after the next deadline
+    missed_deadlines: int = 0  # wake-ups a whole period or more late
+    skipped_periods: int = 0  # base periods skipped by either of the above
+    gc_collections: int = 0  # collections run in slack time
+    start_ns: int = 0
+    first_wake_ns: int = 0
+    last_wake_ns: int = 0
+    last_wake_index: int = 0
+    stop_reason: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+class Scheduler:
+    """Run tasks at a base rate and integer-divisor rate groups on absolute deadlines."""
+
+    def __init__(
+        self,
+        rate_hz: float,
+        clock: RealClock | VirtualClock | None = None,
+        *,
+        gc_policy: GcPolicy = "slack",
+        gc_slack_ns: int = 300_000,
+        name: str = "loop",
+    ) -> None:
+        if rate_hz <= 0:
+            raise ValueError("rate_hz must be > 0")
+        self.rate_hz = float(rate_hz)
+        self.period_ns = round(1e9 / rate_hz)
+        self.clock = clock if clock is not None else RealClock()
+        self.gc_policy: GcPolicy = gc_policy
+        self.gc_slack_ns = int(gc_slack_ns)
+        self.name = name
+        self._entries: list[_Entry] = []
+        self._hooks: list[Callable[[int], None]] = []
+        self._devices: list = []
+        self._stop = threading.Event()
+        self.tick_timing = TaskTiming("tick", self.rate_hz)
+        #: Per tick: the tick's execution time minus its tasks' execution times (the scheduler's own cost).
+        self.overhead = TimingStat("overhead")
+        self.counters = LoopCounters()
+        self.running = False
+
+    # ---------------------------------------------------------------- building
+    def add_task(self, task: Task | Callable[[int, float], None], rate_hz: float | None = None,
+                 name: str | None = None) -> Task:
+        """Add ``task`` to the end of the tick order, at ``rate_hz`` (an integer divisor of the base rate)."""
+        if not hasattr(task, "step"):
+            task = FunctionTask(name or getattr(task, "__name__", "task"), task)
+        rate = self.rate_hz if rate_hz is None else float(rate_hz)
+        divisor = self.rate_hz / rate
+        if rate <= 0 or abs(divisor - round(divisor)) > 1e-9 or round(divisor) < 1:
+            raise ValueError(
+                f"task {task.name!r}: rate {rate:g} Hz is not the base rate {self.rate_hz:g} Hz divided by an integer"
+            )
+        if any(e.task.name == task.name for e in self._entries):
+            raise ValueError(f"a task named {task.name!r} is already scheduled")
+        self._entries.append(_Entry(task, round(divisor), TaskTiming(task.name, rate)))
+        return task
+
+    def add_hook(self, fn: Callable[[int], None]) -> None:
+        """Call ``fn(now_ns)`` once per tick after the tasks (e.g. advance a lockstep simulator)."""
+        self._hooks.append(fn)
+
+    def attach_devices(self, devices: Iterable) -> None:
+        """Devices whose safe action runs if a task fails."""
+        self._devices.extend(devices)
+
+    @property
+    def tasks(self) -> list[Task]:
+        return [e.task for e in self._entries]
+
+    @property
+    def task_timings(self) -> list[TaskTiming]:
+        return [e.timing for e in self._entries]
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Ask the loop to stop after the current tick. Safe from any thread or a signal handler."""
+        if not self.counters.stop_reason:
+            self.counters.stop_reason = reason
+        self._stop.set()
+
+    # ---------------------------------------------------------------- running
+    def run(self, duration_s: float | None = None, cycles: int | None = None) -> LoopCounters:
+        """Run until ``cycles`` ticks, ``duration_s`` of clock time, a stop request or Ctrl-C."""
+        clock = self.clock
+        now = clock.now_ns
+        exec_now = clock.exec_ns
+        sleep_until = clock.sleep_until
+        period = self.period_ns
+        entries = self._entries
+        hooks = self._hooks
+        tick_t = self.tick_timing
+        overhead = self.overhead
+        c = self.counters
+        stop = self._stop
+        gc_slack = self.gc_policy == "slack" and not getattr(clock, "virtual", False)
+
+        for e in entries:
+            start = getattr(e.task, "start", None)
+            if start is not None:
+                start(now())
+        self._stop.clear()
+        gc_was_enabled = gc.isenabled()
+        if self.gc_policy != "normal":
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+
+        start_ns = now()
+        c.start_ns = start_ns
+        end_ns = None if duration_s is None else start_ns + round(duration_s * 1e9)
+        deadline = start_ns
+        index = 0  # base-period index of the current deadline
+        last_wake = None
+        self.running = True
+        failure: TaskFailed | None = None
+        try:
+            while not stop.is_set():
+                sleep_until(deadline)
+                wake = now()
+                t_tick = exec_now()
+                work = 0
+                late = wake - deadline
+                tick_t.lateness.record(late)
+                if late >= period:  # the OS held us for whole periods: skip them, keep the grid
+                    k = late // period
+                    c.missed_deadlines += 1
+                    c.skipped_periods += k
+                    index += k
+                    deadline += k * period
+                if last_wake is not None:
+                    tick_t.period.record(wake - last_wake)
+                else:
+                    c.first_wake_ns = wake
+                last_wake = wake
+
+                for e in entries:
+                    if index < e.next_due:
+                        continue
+                    timing = e.timing
+                    if e.last_start is None:
+                        period_s = e.divisor * period * 1e-9
+                    else:
+                        d = wake - e.last_start
+                        timing.period.record(d)
+                        period_s = d * 1e-9
+                    e.last_start = wake
+                    timing.lateness.record(wake - (start_ns + e.next_due * period))
+                    t0 = exec_now()
+                    try:
+                        e.task.step(wake, period_s)
+                    except BaseException as exc:
+                        if isinstance(exc, KeyboardInterrupt):
+                            raise
+                        failure = TaskFailed(e.task.name, exc)
+                        failure.__cause__ = exc
+                        raise failure from exc
+                    dt = exec_now() - t0
+                    work += dt
+                    timing.execution.record(dt)
+                    timing.runs += 1
+                    budget = e.divisor * period
+                    if dt > budget:
+                        timing.overruns += 1
+                    nxt = e.next_due + e.divisor
+                    if nxt <= index:  # we fell behind this task's grid: skip to its next slot after now
+                        missed = (index - nxt) // e.divisor + 1
+                        timing.skipped += missed
+                        nxt += missed * e.divisor
+                    e.next_due = nxt
+
+                for hook in hooks:
+                    hook(wake)
+
+                end = now()
+                tick_t.runs += 1
+                c.ticks += 1
+                c.last_wake_ns = wake
+                c.last_wake_index = index
+                deadline += period
+                index += 1
+                if end >= deadline:  # overrun: skip whole periods, never shift the grid
+                    k = (end - deadline) // period + 1
+                    c.overruns += 1
+                    tick_t.overruns += 1
+                    c.skipped_periods += k
+                    index += k
+                    deadline += k * period
+                elif gc_slack and deadline - end > self.gc_slack_ns and gc.get_count()[0] > 700:
+                    gc.collect(0)
+                    c.gc_collections += 1
+
+                if cycles is not None and c.ticks >= cycles:
+                    self.request_stop(f"{cycles} cycles done")
+                elif end_ns is not None and deadline >= end_ns:
+                    self.request_stop(f"{duration_s:g} s done")
+                spent = exec_now() - t_tick
+                tick_t.execution.record(spent)
+                overhead.record(spent - work)
+        except KeyboardInterrupt:
+            self.request_stop("interrupted (Ctrl-C)")
+        except TaskFailed as exc:
+            self.request_stop(str(exc))
+            failure = exc
+        finally:
+            self.running = False
+            if self.gc_policy != "normal":
+                gc.unfreeze()
+                if gc_was_enabled:
+                    gc.enable()
+            self._finish(failure)
+        if failure is not None:
+            raise failure
+        return c
+
+    def _finish(self, failure: TaskFailed | None) -> None:
+        for e in self._entries:
+            stop = getattr(e.task, "stop", None)
+            if stop is not None:
+                try:
+                    stop()
+                except Exception as exc:  # stopping must reach every task and device
+                    self.counters.extra.setdefault("stop_errors", []).append(f"{e.task.name}: {exc!r}")
+        if failure is not None:
+            for dev in self._devices:
+                if getattr(dev, "state", None) == "active":
+                    try:
+                        dev.deactivate()
+                    except Exception as exc:
+                        self.counters.extra.setdefault("stop_errors", []).append(f"{dev!r}: {exc!r}")
+
+    # ---------------------------------------------------------------- reading
+    def drift_ppm(self) -> float:
+        """Cumulative schedule drift from the first to the last tick, in ppm of the elapsed time.
+
+        ``(actual − nominal) / nominal`` with actual = last wake − first wake and nominal = ticks of the grid
+        between them × period: a constant wake-up latency cancels out, an accumulating error (a relative-sleep
+        loop) does not.
+        """
+        c = self.counters
+        nominal = c.last_wake_index * self.period_ns
+        if nominal <= 0:
+            return 0.0
+        actual = c.last_wake_ns - c.first_wake_ns
+        return (actual - nominal) / nominal * 1e6
+
+    def snapshot(self) -> dict:
+        """Everything measured so far, as plain data (µs for durations). Safe to call from another thread."""
+        c = self.counters
+        return {
+            "name": self.name,
+            "rate_hz": self.rate_hz,
+            "clock": type(self.clock).__name__,
+            "sleep": getattr(self.clock, "sleep_method", ""),
+            "ticks": c.ticks,
+            "overruns": c.overruns,
+            "missed_deadlines": c.missed_deadlines,
+            "skipped_periods": c.skipped_periods,
+            "gc_collections": c.gc_collections,
+            "drift_ppm": self.drift_ppm(),
+            "stop_reason": c.stop_reason,
+            "tick": self.tick_timing.snapshot(),
+            "overhead_us": self.overhead.snapshot().as_us(),
+            "tasks": [t.snapshot() for t in self.task_timings],
+        }
