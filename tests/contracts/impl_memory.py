@@ -1,10 +1,28 @@
 """The in-memory reference devices go through every contract suite."""
+import numpy as np
+
 from teleimpedance.hal_sim import memory
 
 from .harness import Subject
 
 HAND = [("memory", lambda: Subject(memory.MemoryHand()))]
-EMG = [("memory", lambda: Subject(memory.MemoryEmg()))]
+def _memory_emg() -> Subject:
+    """A memory EMG whose ``advance`` pushes rate-exact ramp samples (a stand-in acquisition)."""
+    emg = memory.MemoryEmg(channels=8, rate_hz=200.0)
+    state = {"t": 0, "n": 0}
+
+    def advance(seconds: float) -> None:
+        n = round(seconds * emg.rate_hz)
+        stamps = state["t"] + (np.arange(n) + 1) * int(1e9 / emg.rate_hz)
+        samples = ((np.arange(n)[:, None] + state["n"] + np.arange(8)) % 200) - 100.0
+        emg.push(stamps, samples)
+        state["t"] = int(stamps[-1]) if n else state["t"]
+        state["n"] += n
+
+    return Subject(emg, advance)
+
+
+EMG = [("memory", _memory_emg)]
 STYLUS = [("memory", lambda: Subject(memory.MemoryStylus()))]
 GLOVE = [("memory", lambda: Subject(memory.MemoryGlove()))]
 ARM = [("memory", lambda: Subject(memory.MemoryArm()))]

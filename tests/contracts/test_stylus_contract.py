@@ -1,0 +1,51 @@
+"""HapticStylus contract: pose in SI units, force clamped in norm, zero force on NaN and in the safe state."""
+from __future__ import annotations
+
+import numpy as np
+
+from teleimpedance.runtime.hal import HapticStylus
+
+from .lifecycle_checks import activate, check_lifecycle
+
+
+def test_identity(stylus_subject):
+    st = stylus_subject.device
+    assert isinstance(st, HapticStylus) and st.kind == "stylus" and st.max_force > 0
+
+
+def test_lifecycle(stylus_subject):
+    st = stylus_subject.device
+    check_lifecycle(st, lambda: st.write(np.zeros(3)))
+
+
+def test_pose_is_si_and_rotation_orthonormal(stylus_subject):
+    st = activate(stylus_subject)
+    stylus_subject.advance(0.01)
+    s = st.read()
+    assert s.position.shape == (3,) and np.abs(s.position).max() < 2.0  # metres, not millimetres
+    np.testing.assert_allclose(s.rotation @ s.rotation.T, np.eye(3), atol=1e-6)
+    assert isinstance(s.buttons, int) and s.buttons >= 0
+
+
+def test_force_is_clamped_in_norm_keeping_direction(stylus_subject):
+    st = activate(stylus_subject)
+    sent = st.write(np.array([0.0, 3.0, 4.0]) * 100)
+    assert np.linalg.norm(sent) <= st.max_force + 1e-9
+    np.testing.assert_allclose(sent / np.linalg.norm(sent), [0.0, 0.6, 0.8])
+    small = st.write(np.array([0.1, 0.0, 0.0]))
+    np.testing.assert_allclose(small, [0.1, 0.0, 0.0])
+
+
+def test_nan_force_sends_zero_and_counts(stylus_subject):
+    st = activate(stylus_subject)
+    st.write(np.array([0.5, 0.0, 0.0]))
+    sent = st.write(np.array([np.nan, 0.0, 0.0]))
+    np.testing.assert_allclose(sent, 0.0)
+    assert st.faults["command_rejected"] == 1
+
+
+def test_deactivate_zeroes_the_force(stylus_subject):
+    st = activate(stylus_subject)
+    st.write(np.array([1.0, 0.0, 0.0]))
+    st.deactivate()
+    np.testing.assert_allclose(st.last_force, 0.0)
