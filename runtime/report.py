@@ -46,3 +46,21 @@ def print_timing(snapshot: dict, rt_lines: list[str] | None = None, file=None, t
     console.print(timing_table(snapshot, title))
     for line in rt_lines or []:
         console.print(f"  rt {line}", highlight=False, markup=False)
+
+
+def threshold_warnings(snapshot: dict, warn_lateness_us: float, warn_execution_us: float) -> list[str]:
+    """ros2_control-style diagnostics: lines for every p99 above the rig file's warn thresholds."""
+    out = []
+    tick = snapshot["tick"]
+    if tick["lateness_us"]["p99"] > warn_lateness_us:
+        out.append(f"warning: wake-up lateness p99 {tick['lateness_us']['p99']:.0f} µs > {warn_lateness_us:g} µs "
+                   "([scheduler] warn_lateness_us); consider [rt] sched_fifo_priority and cpu_affinity")
+    if tick["execution_us"]["p99"] > warn_execution_us:
+        slow = max(snapshot["tasks"], key=lambda t: t["execution_us"]["p99"], default=None)
+        who = f" (slowest task {slow['name']!r} p99 {slow['execution_us']['p99']:.0f} µs)" if slow else ""
+        out.append(f"warning: tick execution p99 {tick['execution_us']['p99']:.0f} µs > {warn_execution_us:g} µs"
+                   f"{who} ([scheduler] warn_execution_us)")
+    if snapshot["overruns"] or snapshot["missed_deadlines"]:
+        out.append(f"warning: {snapshot['overruns']} overruns, {snapshot['missed_deadlines']} missed deadlines, "
+                   f"{snapshot['skipped_periods']} periods skipped")
+    return out

@@ -218,3 +218,16 @@ def test_execution_and_lateness_statistics_on_the_virtual_clock():
     assert snap["tick"]["lateness_us"]["max"] == 0.0
     assert snap["overhead_us"]["max"] == 0.0  # the virtual clock does not move inside the scheduler itself
     assert snap["overruns"] == 0 and snap["drift_ppm"] == 0.0
+
+
+def test_threshold_warnings_name_the_slowest_task_and_the_knob():
+    from teleimpedance.runtime.report import threshold_warnings
+
+    clock, s = make()
+    s.add_task(lambda n, p: clock.advance(400_000), name="heavy")
+    s.add_task(lambda n, p: clock.advance(10_000), name="light")
+    s.run(cycles=50)
+    lines = threshold_warnings(s.snapshot(), warn_lateness_us=200, warn_execution_us=300)
+    assert len(lines) == 1
+    assert "heavy" in lines[0] and "warn_execution_us" in lines[0]
+    assert threshold_warnings(s.snapshot(), 200, 500) == []
