@@ -1,0 +1,135 @@
+"""Latency measurement beside the control traffic: ping/pong RTT, NTP-style clock offset, one-way and end-to-end.
+
+Timestamps of one ping/pong exchange (``t0``, ``t3`` on the pinger's clock, ``t1``, ``t2`` on the responder's)::
+
+    t0 ping send_ns ─────▶ t1 responder takes the ping from its ring
+    t3 pinger takes pong ◀─ t2 pong send_ns
+
+    rtt    δ = (t3 − t0) − (t2 − t1)        the responder's hold time does not count
+    offset θ = ((t1 − t0) + (t2 − t3)) / 2  responder clock − pinger clock
+
+What must hold:
+- :class:`ClockSync` reports θ of the *minimum-RTT* exchange in a sliding window (NTP's clock filter: the
+  fastest exchange is the least asymmetric one, so its offset has the smallest error, |error| ≤ δ_min / 2).
+- One-way estimates use that θ: forward ``t1 − t0 − θ``, backward ``t3 − t2 + θ``; the age of any received
+  message is ``recv − (send − θ_sender)``. On one host θ is ~0 and these are exact up to the poll delay.
+- Every histogram is a :class:`~teleimpedance.runtime.timing.TimingStat` (constant memory, safe on the loop).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from ..timing import TimingStat
+from .wire import Header, PongMsg
+
+
+class ClockSync:
+    """Offset of a peer's clock from ours, from the minimum-RTT exchange of the last ``window`` ones."""
+
+    __slots__ = ("window", "_samples", "offset_ns", "rtt_min_ns", "count")
+
+    def __init__(self, window: int = 64) -> None:
+        if window < 1:
+            raise ValueError("window must be >= 1")
+        self.window = int(window)
+        self._samples: deque[tuple[int, int]] = deque(maxlen=self.window)  # (rtt, offset)
+        self.offset_ns = 0
+        self.rtt_min_ns: int | None = None
+        self.count = 0
+
+    @property
+    def valid(self) -> bool:
+        return self.count > 0
+
+    def add(self, t0: int, t1: int, t2: int, t3: int) -> tuple[int, int]:
+        """Add one exchange; returns its ``(rtt_ns, offset_ns)``."""
+        rtt = (t3 - t0) - (t2 - t1)
+        offset = ((t1 - t0) + (t2 - t3)) // 2
+        self._samples.append((rtt, offset))
+        self.count += 1
+        best = min(self._samples)  # smallest rtt (ties: smaller offset, deterministic)
+        self.rtt_min_ns, self.offset_ns = best
+        return rtt, offset
+
+    def error_bound_ns(self) -> float:
+        """Upper bound of |offset error| from the best exchange (half its RTT)."""
+        return math.inf if self.rtt_min_ns is None else self.rtt_min_ns / 2
+
+
+class Pinger:
+    """Turns pongs addressed to ``source`` into RTT, offset and one-way samples."""
+
+    def __init__(self, source: int, window: int = 64, keep: int = 0) -> None:
+        self.source = source
+        self.sync = ClockSync(window)
+        self.rtt = TimingStat("rtt")
+        self.forward = TimingStat("one_way_forward")
+        self.backward = TimingStat("one_way_backward")
+        self.pongs = 0
+        self.foreign = 0  # pongs for other pingers
+        self.keep: deque | None = deque(maxlen=keep) if keep else None  # raw (t0, t1, t2, t3) for reports
+
+    def on_pong(self, header: Header, pong: PongMsg, t3: int) -> int | None:
+        """Record a pong taken at ``t3``; returns its RTT (ns), or ``None`` if it answers someone else's ping."""
+        if pong.ping_source != self.source:
+            self.foreign += 1
+            return None
+        t0, t1, t2 = pong.ping_send_ns, pong.ping_recv_ns, header.send_ns
+        rtt, _ = self.sync.add(t0, t1, t2, t3)
+        theta = self.sync.offset_ns
+        self.pongs += 1
+        self.rtt.record(rtt)
+        self.forward.record(t1 - t0 - theta)
+        self.backward.record(t3 - t2 + theta)
+        if self.keep is not None:
+            self.keep.append((t0, t1, t2, t3))
+        return rtt
+
+
+def respond(ping_header: Header, recv_ns: int) -> PongMsg:
+    """The pong answering a ping taken from the ring at ``recv_ns`` (t1); its header send_ns will be t2."""
+    return PongMsg(ping_source=ping_header.source, ping_seq=ping_header.seq, ping_send_ns=ping_header.send_ns,
+                   ping_recv_ns=recv_ns)
+
+
+def age_ns(recv_ns: int, send_ns: int, sender_offset_ns: int) -> int:
+    """Age on receive of a message sent at ``send_ns`` on a clock ``sender_offset_ns`` ahead of ours."""
+    return recv_ns - (send_ns - sender_offset_ns)
+
+
+def summary_ms(stat: TimingStat) -> dict[str, float | int | None]:
+    """p50, p99, max, mean (ms) and count of a latency histogram; ``None`` values without samples."""
+    snap = stat.snapshot()
+    if snap.count == 0:
+        return {"count": 0, "p50": None, "p99": None, "max": None, "mean": None}
+    f = 1e-6
+    return {"count": snap.count, "p50": snap.p50 * f, "p99": snap.p99 * f, "max": snap.max * f,
+            "mean": snap.mean * f, "negative": snap.negative}
+
+
+class EndToEnd:
+    """End-to-end figures on the master: glove reading → hand command applied; contact onset → vibration.
+
+    ``offset_ns`` is the follower's clock minus the master's (from :class:`ClockSync`); both figures are
+    master-clock durations.
+    """
+
+    def __init__(self) -> None:
+        self.glove_to_applied = TimingStat("glove_to_applied")
+        self.contact_to_vibration = TimingStat("contact_to_vibration")
+        self._last_cmd_seq = 0
+
+    def on_state(self, cmd_seq: int, cmd_source_ns: int, cmd_applied_ns: int, offset_ns: int) -> int | None:
+        """Record the figure for a newly applied command (each command once); returns it in ns."""
+        if cmd_seq == 0 or cmd_applied_ns == 0 or cmd_seq == self._last_cmd_seq or cmd_source_ns == 0:
+            return None
+        self._last_cmd_seq = cmd_seq
+        value = (cmd_applied_ns - offset_ns) - cmd_source_ns
+        self.glove_to_applied.record(value)
+        return value
+
+    def on_vibration(self, onset_ns: int, applied_ns: int, offset_ns: int) -> int:
+        value = applied_ns - (onset_ns - offset_ns)
+        self.contact_to_vibration.record(value)
+        return value

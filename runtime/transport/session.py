@@ -1,0 +1,263 @@
+"""A zenoh session for one role of one rig: outlets (publishers) and inlets (ring-channel subscribers).
+
+What must hold in a control process:
+- No Python callback is ever registered: every subscriber uses a ``RingChannel`` (oldest sample dropped when
+  full) that the loop drains with ``try_recv``, so zenoh runs no Python code on its own threads (a test checks
+  that no Python thread appears).
+- :meth:`Outlet.send` never raises and never blocks longer than ``drop_wait_us``: high-rate publishers use
+  ``CongestionControl.DROP``; a zenoh error is counted in ``Outlet.failed``.
+- :meth:`Inlet.poll` never raises: every payload is decoded by a :class:`~.wire.Decoder`, bad ones are counted
+  and dropped; sequence gaps, reordering and restarts of the sender are counted by a
+  :class:`~.sequence.SequenceTracker`; the age of every message (receive time minus send time, corrected by
+  the sender's clock offset) goes into a histogram.
+"""
+from __future__ import annotations
+
+import secrets
+import time
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+from ..timing import TimingStat
+from . import keys, wire
+from .config import TransportConfig, zenoh_config
+from .sequence import Order, SequenceTracker
+
+
+class TransportError(RuntimeError):
+    """The zenoh session could not be opened or an entity not declared; the message says what to check."""
+
+
+class Received(NamedTuple):
+    header: wire.Header
+    msg: wire.Message
+    recv_ns: int
+    order: Order
+
+
+def new_source_id() -> int:
+    """A random non-zero u32 naming this process's streams."""
+    return secrets.randbits(32) or 1
+
+
+class Outlet:
+    """A publisher of one stream that numbers and stamps what it sends."""
+
+    __slots__ = ("key", "stream", "_pub", "source", "seq", "_clock", "sent", "failed", "last_error")
+
+    def __init__(self, publisher, key: str, stream: str, source: int, clock: Callable[[], int]) -> None:
+        self._pub = publisher
+        self.key = key
+        self.stream = stream
+        self.source = source
+        self.seq = 0
+        self._clock = clock
+        self.sent = 0
+        self.failed = 0
+        self.last_error = ""
+
+    def send(self, msg: wire.Message) -> int:
+        """Publish ``msg``; returns its seq (0 if zenoh refused it, which is counted)."""
+        self.seq += 1
+        payload = wire.encode(msg, source=self.source, seq=self.seq, send_ns=self._clock())
+        try:
+            self._pub.put(payload)
+        except Exception as exc:  # session closing, link gone: counted, never raised into the loop
+            self.failed += 1
+            self.last_error = repr(exc)
+            return 0
+        self.sent += 1
+        return self.seq
+
+    def send_raw(self, payload: bytes) -> None:
+        """Publish bytes as they are (tests and tools that forge payloads)."""
+        self._pub.put(payload)
+
+
+class Inlet:
+    """A ring-channel subscriber of one key and message type, drained by the loop."""
+
+    __slots__ = ("key", "msg_type", "_sub", "decoder", "seq", "age", "offset_ns", "_clock", "adopt_new_source")
+
+    def __init__(self, subscriber, key: str, msg_type: int, clock: Callable[[], int]) -> None:
+        self._sub = subscriber
+        self.key = key
+        self.msg_type = msg_type
+        self.decoder = wire.Decoder(msg_type)
+        self.seq = SequenceTracker()
+        self.age = TimingStat(f"{key}.age")
+        self.offset_ns = 0  # the sender's clock minus ours; set by whoever runs the ClockSync
+        self._clock = clock
+        self.adopt_new_source = True
+
+    def poll(self, limit: int = 64) -> list[Received]:
+        """Every valid message waiting in the ring (oldest first), at most ``limit``."""
+        out: list[Received] = []
+        sub = self._sub
+        for _ in range(limit):
+            try:
+                sample = sub.try_recv()
+            except Exception:  # the session is closing
+                break
+            if sample is None:
+                break
+            now = self._clock()
+            try:
+                payload = sample.payload.to_bytes()
+            except Exception as exc:
+                self.decoder._drop("size", f"payload unreadable: {exc!r}")
+                continue
+            got = self.decoder.decode(payload)
+            if got is None:
+                continue
+            header, msg = got
+            order = self.seq.classify(header.source, header.seq, self.adopt_new_source)
+            self.age.record(now - (header.send_ns - self.offset_ns))
+            out.append(Received(header, msg, now, order))
+        return out
+
+    def latest(self) -> Received | None:
+        """The newest in-order or gap message waiting, draining the ring (older ones are discarded)."""
+        best = None
+        for r in self.poll():
+            if r.order in (Order.IN_ORDER, Order.GAP):
+                best = r
+        return best
+
+    @property
+    def dropped(self) -> int:
+        return self.decoder.dropped_total
+
+    def snapshot(self) -> dict:
+        return {"key": self.key, "decoded": self.decoder.decoded, "dropped": dict(self.decoder.dropped),
+                **self.seq.snapshot()}
+
+
+class Transport:
+    """The zenoh session of ``role`` in rig ``rig`` and everything declared on it."""
+
+    def __init__(
+        self,
+        config: TransportConfig,
+        rig: str,
+        role: str,
+        *,
+        base_dir: str | Path = ".",
+        clock: Callable[[], int] = time.monotonic_ns,
+        listen: list[str] | None = None,
+        connect: list[str] | None = None,
+        zenoh_file: str | None = None,
+        source: int | None = None,
+    ) -> None:
+        self.config = config
+        self.rig = keys.check_name("rig name", rig)
+        self.role = keys.check_name("role", role)
+        self.clock = clock
+        self.source = source if source is not None else new_source_id()
+        self._zcfg = zenoh_config(config, role, base_dir=base_dir, listen=listen, connect=connect,
+                                  zenoh_file=zenoh_file)
+        self.session = None
+        self.outlets: list[Outlet] = []
+        self.inlets: list[Inlet] = []
+        self._token = None
+        self._declared: list = []
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self) -> "Transport":
+        import zenoh
+
+        try:
+            self.session = zenoh.open(self._zcfg)
+        except Exception as exc:
+            raise TransportError(
+                f"{self.role}: could not open the zenoh session: {exc}. Check transport.{self.role} endpoints "
+                "(is the port free? is the peer reachable?) and the zenoh_config file (TLS paths)."
+            ) from exc
+        return self
+
+    def close(self) -> None:
+        if self.session is None:
+            return
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+        self._declared.clear()
+        try:
+            self.session.close()
+        except Exception:
+            pass
+        self.session = None
+
+    def __enter__(self) -> "Transport":
+        return self.open() if self.session is None else self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _need_session(self):
+        if self.session is None:
+            raise TransportError("transport is not open; call open() first")
+        return self.session
+
+    # ------------------------------------------------------------------ declaring
+    def key(self, stream: str, role: str | None = None) -> str:
+        return keys.key(self.rig, role or self.role, stream)
+
+    def outlet(self, stream: str, *, key: str | None = None) -> Outlet:
+        """A publisher of ``stream`` under this role's key (QoS per :data:`keys.STREAMS`)."""
+        import zenoh
+
+        session = self._need_session()
+        spec = keys.STREAMS[stream]
+        k = key or self.key(stream)
+        high = spec.high_rate
+        pub = session.declare_publisher(
+            k,
+            congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.REAL_TIME if high else zenoh.Priority.DATA,
+            express=bool(spec.express and self.config.express),
+        )
+        self._declared.append(pub)
+        out = Outlet(pub, k, stream, self.source, self.clock)
+        self.outlets.append(out)
+        return out
+
+    def inlet(self, stream: str, role: str, *, capacity: int | None = None, key: str | None = None) -> Inlet:
+        """A ring-channel subscriber of ``stream`` as published by ``role`` (or of an explicit ``key``)."""
+        import zenoh
+
+        session = self._need_session()
+        spec = keys.STREAMS[stream]
+        k = key or keys.key(self.rig, role, stream)
+        sub = session.declare_subscriber(k, zenoh.handlers.RingChannel(capacity or self.config.ring_capacity))
+        self._declared.append(sub)
+        inlet = Inlet(sub, k, spec.msg_type, self.clock)
+        self.inlets.append(inlet)
+        return inlet
+
+    def announce(self) -> None:
+        """Declare this role's liveliness token (``teleimpedance/<rig>/<role>/alive``)."""
+        session = self._need_session()
+        self._token = session.liveliness().declare_token(keys.alive_key(self.rig, self.role))
+        self._declared.append(self._token)
+
+    def presence(self, capacity: int = 64):
+        from .presence import Presence
+
+        p = Presence(self._need_session(), self.rig, self.role, capacity)
+        self._declared.append(p.subscriber)
+        return p
+
+    # ------------------------------------------------------------------ reading
+    def bad_payloads(self) -> int:
+        return sum(i.dropped for i in self.inlets)
+
+    def peers(self) -> list[str]:
+        if self.session is None:
+            return []
+        try:
+            return [str(z) for z in self.session.info.peers_zid()]
+        except Exception:
+            return []

@@ -1,0 +1,94 @@
+"""Clock offset from minimum-RTT exchanges, one-way and end-to-end figures, on synthetic timestamps."""
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from teleimpedance.runtime.transport import latency, wire
+
+US = 1000
+
+
+def exchange(t0: int, theta: int, up: int, hold: int, down: int) -> tuple[int, int, int, int]:
+    """Timestamps of one ping/pong: ``theta`` = responder clock − pinger clock, delays in ns."""
+    t1 = t0 + up + theta
+    t2 = t1 + hold
+    t3 = t2 - theta + down
+    return t0, t1, t2, t3
+
+
+def test_symmetric_exchange_gives_exact_offset_and_rtt():
+    sync = latency.ClockSync()
+    rtt, off = sync.add(*exchange(1_000_000, theta=5_000_000, up=100 * US, hold=700 * US, down=100 * US))
+    assert rtt == 200 * US and off == 5_000_000
+    assert sync.offset_ns == 5_000_000 and sync.error_bound_ns() == 100 * US
+
+
+def test_offset_comes_from_the_minimum_rtt_exchange():
+    rng = random.Random(3)
+    sync = latency.ClockSync(window=50)
+    theta = -12_345_678
+    for i in range(50):
+        # asymmetric, jittery delays; one exchange (i == 17) is fast and nearly symmetric
+        up, down = (60 * US, 62 * US) if i == 17 else (rng.randint(100, 3000) * US, rng.randint(100, 300) * US)
+        sync.add(*exchange(i * 10_000_000, theta, up, rng.randint(0, 900) * US, down))
+    assert sync.rtt_min_ns == 122 * US
+    assert sync.offset_ns == theta + (60 * US - 62 * US) // 2
+    assert abs(sync.offset_ns - theta) <= sync.error_bound_ns()
+
+
+def test_window_forgets_old_exchanges():
+    sync = latency.ClockSync(window=3)
+    sync.add(*exchange(0, 1000, 10 * US, 0, 10 * US))  # best, then pushed out
+    for i in range(3):
+        sync.add(*exchange((i + 1) * 1_000_000, 2000, 50 * US, 0, 50 * US))
+    assert sync.rtt_min_ns == 100 * US and sync.offset_ns == 2000
+
+
+def test_pinger_ignores_other_pingers_and_estimates_one_way():
+    p = latency.Pinger(source=11)
+    theta = 3_000_000
+    for i in range(10):
+        t0, t1, t2, t3 = exchange(i * 5_000_000, theta, up=150 * US, hold=300 * US, down=250 * US)
+        h = wire.Header(1, wire.MsgType.PONG, 99, i + 1, t2)
+        assert p.on_pong(h, wire.PongMsg(11, i + 1, t0, t1), t3) == 400 * US
+        assert p.on_pong(h, wire.PongMsg(12, i + 1, t0, t1), t3) is None
+    assert p.pongs == 10 and p.foreign == 10
+    # offset error is (up − down)/2 = −50 µs, so forward = up − error = 200 µs, backward = 200 µs
+    assert p.sync.offset_ns == theta - 50 * US
+    assert p.forward.snapshot().p50 == pytest.approx(200 * US, rel=0.005)
+    assert p.backward.snapshot().p50 == pytest.approx(200 * US, rel=0.005)
+    assert p.rtt.snapshot().max == 400 * US
+
+
+def test_respond_echoes_the_ping():
+    pong = latency.respond(wire.Header(1, wire.MsgType.PING, 77, 5, 1234), recv_ns=999)
+    assert (pong.ping_source, pong.ping_seq, pong.ping_send_ns, pong.ping_recv_ns) == (77, 5, 1234, 999)
+
+
+def test_age_uses_the_sender_offset():
+    # sender clock is 10 ms ahead; it sent at its 110 ms = our 100 ms; we received at our 100.3 ms
+    assert latency.age_ns(100_300_000, 110_000_000, 10_000_000) == 300_000
+
+
+def test_end_to_end_counts_each_command_once():
+    e = latency.EndToEnd()
+    offset = 2_000_000  # follower clock − master clock
+    # glove read at master 1.000 s; applied at follower 1.0035 s = master 1.0015 s
+    assert e.on_state(7, 1_000_000_000, 1_003_500_000, offset) == 1_500_000
+    assert e.on_state(7, 1_000_000_000, 1_003_500_000, offset) is None  # same command echoed again
+    assert e.on_state(0, 0, 0, offset) is None
+    assert e.glove_to_applied.count == 1
+    # contact at follower 2.010 s = master 2.008 s, vibration written at master 2.0095 s
+    assert e.on_vibration(2_010_000_000, 2_009_500_000, offset) == 1_500_000
+
+
+def test_summary_in_ms():
+    e = latency.EndToEnd()
+    assert latency.summary_ms(e.glove_to_applied)["p50"] is None
+    for v in (1_000_000, 2_000_000, 3_000_000):
+        e.glove_to_applied.record(v)
+    s = latency.summary_ms(e.glove_to_applied)
+    assert s["count"] == 3 and s["max"] == 3.0 and s["mean"] == 2.0
+    assert s["p50"] == pytest.approx(2.0, rel=0.005)

@@ -1,0 +1,128 @@
+"""Two zenoh sessions on loopback: streams flow, bad payloads are counted, presence is reported, and a
+ring-channel subscriber runs no Python thread (while a callback subscriber does: the control)."""
+from __future__ import annotations
+
+import socket
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from teleimpedance.runtime.transport import wire
+from teleimpedance.runtime.transport.config import EndpointConfig, TransportConfig
+from teleimpedance.runtime.transport.sequence import Order
+from teleimpedance.runtime.transport.session import Transport
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def pair():
+    port = free_port()
+    tc = TransportConfig(follower=EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"]),
+                         master=EndpointConfig(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
+    f = Transport(tc, "t", "follower").open()
+    m = Transport(tc, "t", "master").open()
+    yield f, m
+    m.close()
+    f.close()
+
+
+def wait_for(cond, timeout=3.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_commands_flow_with_sequence_and_age(pair):
+    f, m = pair
+    inlet = f.inlet("command", "master", capacity=64)
+    out = m.outlet("command")
+    time.sleep(0.3)
+    for i in range(10):
+        assert out.send(wire.HandCommandMsg(np.full(6, 0.1 * i), source_ns=i)) == i + 1
+    got = []
+    wait_for(lambda: got.extend(inlet.poll()) or len(got) >= 10)
+    assert [r.header.seq for r in got] == list(range(1, 11))
+    assert [r.order for r in got] == [Order.IN_ORDER] * 10
+    assert got[-1].msg.source_ns == 9 and got[-1].header.source == m.source
+    assert np.allclose(got[-1].msg.positions, 0.9, atol=1e-6)
+    age = inlet.age.snapshot()
+    assert age.count == 10 and 0 < age.min and age.max < 1_000_000_000  # same host: plausible ages
+
+
+def test_ring_keeps_only_the_newest(pair):
+    f, m = pair
+    inlet = f.inlet("command", "master", capacity=4)
+    out = m.outlet("command")
+    time.sleep(0.3)
+    for i in range(20):
+        out.send(wire.HandCommandMsg(np.zeros(6)))
+    time.sleep(0.3)
+    got = inlet.poll()
+    assert len(got) == 4 and got[-1].header.seq == 20
+    assert got[0].order == Order.IN_ORDER and inlet.seq.gaps == 0  # first sample of a source
+    latest = inlet.latest()
+    assert latest is None  # drained
+
+
+def test_bad_payloads_are_counted_not_delivered(pair):
+    f, m = pair
+    inlet = f.inlet("command", "master", capacity=64)
+    out = m.outlet("command")
+    time.sleep(0.3)
+    good = wire.encode(wire.HandCommandMsg(np.zeros(6)), source=1, seq=1, send_ns=1)
+    for bad in (b"garbage", good[:100], good[:2] + b"\x09" + good[3:], good[:3] + b"\x02" + good[4:]):
+        out.send_raw(bad)
+    out.send_raw(good)
+    got = []
+    wait_for(lambda: got.extend(inlet.poll()) or inlet.dropped >= 4 and got)
+    assert len(got) == 1
+    assert dict(inlet.decoder.dropped) == {"size": 2, "version": 1, "type": 1}
+    assert f.bad_payloads() == 4
+
+
+def test_presence_reports_appearance_and_disappearance(pair):
+    f, m = pair
+    pres = f.presence()
+    m.announce()
+    events = []
+    assert wait_for(lambda: events.extend(pres.poll()) or pres.present("master"))
+    assert events[0].role == "master" and events[0].present
+    m.close()
+    assert wait_for(lambda: events.extend(pres.poll()) or not pres.present("master"))
+    assert events[-1].present is False and pres.disappeared == 1
+
+
+def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
+    f, m = pair
+    before = threading.active_count()
+    frames_before = len(sys._current_frames())
+    inlet = f.inlet("command", "master", capacity=64)
+    out = m.outlet("command")
+    time.sleep(0.3)
+    for _ in range(50):
+        out.send(wire.HandCommandMsg(np.zeros(6)))
+    got = []
+    wait_for(lambda: got.extend(inlet.poll()) or len(got) >= 50)
+    assert len(got) == 50
+    assert threading.active_count() == before
+    assert len(sys._current_frames()) == frames_before
+
+    # Control: a Python callback makes zenoh run Python on a thread of its own.
+    seen = set()
+    f.session.declare_subscriber(f.key("command", "master"), lambda s: seen.add(threading.get_ident()))
+    time.sleep(0.3)
+    out.send(wire.HandCommandMsg(np.zeros(6)))
+    assert wait_for(lambda: bool(seen))
+    assert threading.get_ident() not in seen
+    assert threading.active_count() > before
