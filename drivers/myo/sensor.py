@@ -1,0 +1,170 @@
+"""``MyoSensor`` (``driver = "myo"``): the MYO armband as an :class:`EmgSensor`, read from shared memory.
+
+``configure()`` creates the :class:`~teleimpedance.drivers.myo.ring.EmgRing`, starts the device host process
+(:func:`~teleimpedance.drivers.myo.host.host_main`) and waits, bounded by ``connect_timeout_s``, until the host
+reports streaming. ``read()`` then only copies new slots out of the ring: it never blocks, never touches BLE
+and never starts a thread, so it is safe on the control loop.
+
+What must hold:
+- Samples are int8 counts delivered as float64, every one exactly once and in arrival order; samples at
+  -128 or 127 are flagged saturated by the HAL base.
+- The host's counters become device faults: ``dropped_notification``, ``corrupt_notification``,
+  ``ring_overrun`` (the consumer was lapped), counted as deltas so nothing is counted twice.
+- A host that stops heart-beating for ``host_timeout_s`` puts the device in ``error`` and ``read()`` raises
+  :class:`DeviceUnavailable`; a lost armband while the host reconnects is *not* an error: reads return no
+  samples and :attr:`link_up` is false (the stiffness task holds, then ramps to its safe value).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import weakref
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from teleimpedance.runtime.hal import DeviceUnavailable, EmgSensor
+
+from . import protocol as P
+from .host import HostConfig
+from .ring import EmgRing, HostState
+
+def _shutdown(process: subprocess.Popen, ring: EmgRing) -> None:
+    """Ask the host to stop, wait a bounded time, terminate it if needed (our own child), release the ring."""
+    try:
+        ring.header["stop_requested"] = 1
+        try:
+            process.wait(timeout=3.0)
+        except subprocess.TimeoutExpired:
+            process.terminate()
+            try:
+                process.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+    finally:
+        ring.close()
+
+
+_FAULTS = (("dropped_notifications", "dropped_notification"), ("corrupt_notifications", "corrupt_notification"))
+
+
+class MyoSensor(EmgSensor):
+    """Thalmic MYO over BLE through a device-host process."""
+
+    class Settings(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        address: str | None = None  # MAC (Linux) or UUID (macOS); None = first device advertising the service
+        client: str = "bleak"  # or "module:factory", e.g. "teleimpedance.hal_sim.myo_ble:host_client"
+        client_options: dict[str, Any] = Field(default_factory=dict)
+        scan_timeout_s: float = 10.0
+        connect_timeout_s: float = 20.0  # how long configure() waits for the host to stream
+        host_timeout_s: float = 2.0  # heartbeat age after which the host counts as dead
+        ring_capacity: int = 8192  # samples (41 s at 200 Hz)
+        imu: bool = True
+        round_robin: bool = True  # gap rule for dropped-notification counting (docs/emg.md)
+        stall_timeout_s: float = 1.0
+        backoff_initial_s: float = 0.5
+        backoff_max_s: float = 10.0
+        strict: bool = False
+
+    def __init__(self, **settings: Any) -> None:
+        cfg = self.Settings.model_validate(settings)
+        super().__init__(channels=P.EMG_CHANNELS, rate_hz=P.EMG_RATE_HZ, sample_range=(-128.0, 127.0),
+                         strict=cfg.strict)
+        self.settings = cfg
+        self._ring: EmgRing | None = None
+        self._process: subprocess.Popen | None = None
+        self._finalizer: weakref.finalize | None = None
+        self._seen = {name: 0 for name, _ in _FAULTS}
+        self._host_timeout_ns = int(cfg.host_timeout_s * 1e9)
+
+    # ------------------------------------------------------------- lifecycle
+    def _host_config(self) -> HostConfig:
+        s = self.settings
+        return HostConfig(
+            client=s.client, client_options=dict(s.client_options), address=s.address,
+            scan_timeout_s=s.scan_timeout_s, connect_timeout_s=s.connect_timeout_s, imu=s.imu,
+            round_robin=s.round_robin, stall_timeout_s=s.stall_timeout_s,
+            backoff_initial_s=s.backoff_initial_s, backoff_max_s=s.backoff_max_s,
+        )
+
+    def _on_configure(self) -> None:
+        self._shutdown_host()
+        self._ring = EmgRing.create(self.settings.ring_capacity, P.EMG_CHANNELS)
+        self._seen = {name: 0 for name, _ in _FAULTS}
+        cmd = [sys.executable, "-m", "teleimpedance.drivers.myo.host", "--ring", self._ring.name,
+               "--config", json.dumps(self._host_config().to_dict()), "--parent-pid", str(os.getpid())]
+        self._process = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+        self._finalizer = weakref.finalize(self, _shutdown, self._process, self._ring)
+        deadline = time.monotonic() + self.settings.connect_timeout_s
+        unlinked = False
+        while True:
+            state = HostState(int(self._ring.header["host_state"]))
+            if state != HostState.STARTING and not unlinked:
+                self._ring.unlink()  # both ends have it mapped: drop the name so a double crash leaks nothing
+                unlinked = True
+            if state == HostState.STREAMING:
+                return
+            if state == HostState.FAILED or self._process.poll() is not None:
+                message = self._ring.status()["last_error"] or f"exit code {self._process.poll()}"
+                self._shutdown_host()
+                raise DeviceUnavailable(f"{self._name()}: the MYO device host failed: {message}")
+            if time.monotonic() > deadline:
+                message = self._ring.status()["last_error"]
+                self._shutdown_host()
+                where = f"at address {self.settings.address}" if self.settings.address else "advertising the MYO control service"
+                raise DeviceUnavailable(
+                    f"{self._name()}: no MYO {where} was streaming within {self.settings.connect_timeout_s:g} s"
+                    f" (host state {state.name.lower()}{', last error: ' + message if message else ''}); "
+                    "wake the armband, close Myo Connect, or set address= / raise connect_timeout_s"
+                )
+            time.sleep(0.01)
+
+    def _on_finalize(self) -> None:
+        self._shutdown_host()
+
+    def _shutdown_host(self) -> None:
+        if self._finalizer is not None:
+            self._finalizer()  # runs _shutdown once
+        self._finalizer = None
+        self._process = None
+        self._ring = None
+
+    # ----------------------------------------------------------------- reads
+    @property
+    def link_up(self) -> bool:
+        """The host is streaming from a connected armband."""
+        ring = self._ring
+        return ring is not None and int(ring.header["host_state"]) == HostState.STREAMING
+
+    def status(self) -> dict:
+        """Host state, counters, battery and firmware (for status displays; not for the loop)."""
+        return self._ring.status() if self._ring is not None else {"host_state": "not running"}
+
+    def _read_raw(self):
+        ring = self._ring
+        if ring is None:
+            raise DeviceUnavailable(f"{self._name()}: no device host is running; call configure()")
+        if time.monotonic_ns() - int(ring.header["heartbeat_ns"]) > self._host_timeout_ns:
+            message = (f"{self._name()}: the MYO device host stopped responding "
+                       f"(no heartbeat for {self.settings.host_timeout_s:g} s); call configure() to restart it")
+            self.fail(message)
+            raise DeviceUnavailable(message)
+        stamps, samples, lost = ring.read_new()
+        if lost:
+            self.count_fault("ring_overrun", f"{self._name()}: {ring.overrun} samples overwritten before read")
+            self.faults["ring_overrun"] += lost - 1
+        header = ring.header
+        for field, reason in _FAULTS:
+            value = int(header[field])
+            delta = value - self._seen[field]
+            if delta > 0:
+                self._seen[field] = value
+                self.faults[reason] += delta
+                self.last_fault = f"{self._name()}: {value} {reason.replace('_', ' ')}s so far"
+        return stamps, samples.astype(np.float64)
