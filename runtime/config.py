@@ -16,7 +16,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from .daemons.config import FollowerConfig, MasterConfig
 from .hal.registry import KINDS
+from .transport.config import TransportConfig
 
 
 class ConfigError(ValueError):
@@ -69,6 +71,9 @@ class RigConfig(Section):
     rig: RigInfo = Field(default_factory=RigInfo)
     scheduler: SchedulerConfig = Field(default_factory=SchedulerConfig)
     rt: RtConfig = Field(default_factory=RtConfig)
+    transport: TransportConfig = Field(default_factory=TransportConfig)
+    follower: FollowerConfig = Field(default_factory=FollowerConfig)
+    master: MasterConfig = Field(default_factory=MasterConfig)
     devices: dict[str, DeviceConfig] = Field(default_factory=dict, description="Devices by name.")
 
 

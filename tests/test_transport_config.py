@@ -5,20 +5,21 @@ import json
 
 import pytest
 
+from teleimpedance.runtime.daemons.config import FollowerConfig, MasterConfig
 from teleimpedance.runtime.transport import keys
 from teleimpedance.runtime.transport.config import (
     EndpointConfig, TransportConfig, TransportConfigError, zenoh_config,
 )
 
 
-def cfg_dict(tc, role, **kw) -> dict:
-    return json.loads(str(zenoh_config(tc, role, **kw)))
+def cfg_dict(tc, endpoints=None, **kw) -> dict:
+    return json.loads(str(zenoh_config(tc, endpoints, **kw)))
 
 
 def test_embedded_default_is_peer_on_loopback_without_scouting():
     tc = TransportConfig()
-    f = cfg_dict(tc, "follower")
-    m = cfg_dict(tc, "master")
+    f = cfg_dict(tc, FollowerConfig())
+    m = cfg_dict(tc, MasterConfig())
     for d in (f, m):
         assert d["mode"] == "peer"
         assert d["scouting"]["multicast"]["enabled"] is False
@@ -29,42 +30,41 @@ def test_embedded_default_is_peer_on_loopback_without_scouting():
 
 
 def test_watchdog_timeout_defaults_to_four_command_periods():
-    assert TransportConfig().command_timeout_ns() == 20_000_000
-    assert TransportConfig(command_rate_hz=1000.0).command_timeout_ns() == 4_000_000
-    tc = TransportConfig.model_validate({"watchdog": {"timeout_ms": 7.5}})
-    assert tc.command_timeout_ns() == 7_500_000
+    assert FollowerConfig().command_timeout_ns(TransportConfig()) == 20_000_000
+    assert FollowerConfig().command_timeout_ns(TransportConfig(command_rate_hz=1000.0)) == 4_000_000
+    fc = FollowerConfig.model_validate({"command_timeout_ms": 7.5})
+    assert fc.command_timeout_ns(TransportConfig()) == 7_500_000
 
 
 def test_unknown_keys_and_wrong_types_are_refused():
     with pytest.raises(Exception, match="extra|Extra"):
         TransportConfig.model_validate({"listen_on": ["x"]})
     with pytest.raises(Exception):
-        TransportConfig.model_validate({"watchdog": {"safe_mode": "freeze"}})
+        FollowerConfig.model_validate({"safe_mode": "freeze"})
 
 
 def test_unknown_zenoh_override_names_the_key():
     tc = TransportConfig(overrides={"transport/link/no_such_thing": 1})
     with pytest.raises(TransportConfigError, match="no_such_thing"):
-        zenoh_config(tc, "follower")
+        zenoh_config(tc, FollowerConfig())
 
 
 def test_zenoh_file_is_loaded_relative_to_the_rig_and_rig_keys_win(tmp_path):
     (tmp_path / "z.json5").write_text('{ mode: "client", transport: { link: { tx: { lease: 3000 } } } }')
-    tc = TransportConfig(follower=EndpointConfig(listen=["tcp/127.0.0.1:9999"], zenoh_config="z.json5"))
-    d = cfg_dict(tc, "follower", base_dir=tmp_path)
+    ep = FollowerConfig(listen=["tcp/127.0.0.1:9999"], zenoh_config="z.json5")
+    d = cfg_dict(TransportConfig(), ep, base_dir=tmp_path)
     assert d["transport"]["link"]["tx"]["lease"] == 3000  # from the file
     assert d["mode"] == "peer"  # the rig file's value on top
     assert d["listen"]["endpoints"] == ["tcp/127.0.0.1:9999"]
 
 
 def test_missing_zenoh_file_says_which_key(tmp_path):
-    tc = TransportConfig(master=EndpointConfig(zenoh_config="nope.json5"))
-    with pytest.raises(TransportConfigError, match="transport.master.zenoh_config"):
-        zenoh_config(tc, "master", base_dir=tmp_path)
+    with pytest.raises(TransportConfigError, match=r"\[master\] zenoh_config"):
+        zenoh_config(TransportConfig(), MasterConfig(zenoh_config="nope.json5"), base_dir=tmp_path, section="master")
 
 
 def test_tools_override_endpoints():
-    d = cfg_dict(TransportConfig(), "probe", listen=[], connect=["tcp/10.0.0.2:7447"])
+    d = cfg_dict(TransportConfig(), EndpointConfig(listen=["x"]), listen=[], connect=["tcp/10.0.0.2:7447"])
     assert d["listen"]["endpoints"] == [] and d["connect"]["endpoints"] == ["tcp/10.0.0.2:7447"]
 
 

@@ -47,10 +47,9 @@ def publish_all(m: Transport, f: Transport) -> dict[str, bytes]:
 @pytest.fixture
 def rig():
     port = free_port()
-    tc = TransportConfig(follower=EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"]),
-                         master=EndpointConfig(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
-    f = Transport(tc, "rec", "follower").open()
-    m = Transport(tc, "rec", "master").open()
+    tc = TransportConfig()
+    f = Transport(tc, "rec", "follower", EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"])).open()
+    m = Transport(tc, "rec", "master", EndpointConfig(connect=[f"tcp/127.0.0.1:{port}"])).open()
     yield f, m, port
     m.close()
     f.close()

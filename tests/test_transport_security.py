@@ -49,11 +49,9 @@ def tls_overrides(certs: Path, name: str, ca: str = "ca", listen: bool = False) 
 @pytest.fixture
 def follower(certs):
     port = free_port()
-    tc = TransportConfig(
-        follower=EndpointConfig(listen=[f"tls/127.0.0.1:{port}"], zenoh_config=str(DEPLOY / "zenoh/follower.json5")),
-        overrides=tls_overrides(certs, "follower", listen=True),
-    )
-    t = Transport(tc, "sec", "follower").open()
+    tc = TransportConfig(overrides=tls_overrides(certs, "follower", listen=True))
+    ep = EndpointConfig(listen=[f"tls/127.0.0.1:{port}"], zenoh_config=str(DEPLOY / "zenoh/follower.json5"))
+    t = Transport(tc, "sec", "follower", ep).open()
     t.announce()
     commands = t.inlet("command", "master", capacity=256)
     state = t.outlet("state")

@@ -25,10 +25,9 @@ def free_port() -> int:
 @pytest.fixture
 def pair():
     port = free_port()
-    tc = TransportConfig(follower=EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"]),
-                         master=EndpointConfig(listen=[], connect=[f"tcp/127.0.0.1:{port}"]))
-    f = Transport(tc, "t", "follower").open()
-    m = Transport(tc, "t", "master").open()
+    tc = TransportConfig()
+    f = Transport(tc, "t", "follower", EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"])).open()
+    m = Transport(tc, "t", "master", EndpointConfig(connect=[f"tcp/127.0.0.1:{port}"])).open()
     yield f, m
     m.close()
     f.close()
@@ -105,8 +104,8 @@ def test_presence_reports_appearance_and_disappearance(pair):
 
 def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
     f, m = pair
-    before = threading.active_count()
-    frames_before = len(sys._current_frames())
+    before = set(threading.enumerate())
+    frames_before = set(sys._current_frames())
     inlet = f.inlet("command", "master", capacity=64)
     out = m.outlet("command")
     time.sleep(0.3)
@@ -115,8 +114,8 @@ def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
     got = []
     wait_for(lambda: got.extend(inlet.poll()) or len(got) >= 50)
     assert len(got) == 50
-    assert threading.active_count() == before
-    assert len(sys._current_frames()) == frames_before
+    assert set(threading.enumerate()) - before == set()  # no new Python thread...
+    assert set(sys._current_frames()) - frames_before == set()  # ...and no foreign thread running Python
 
     # Control: a Python callback makes zenoh run Python on a thread of its own.
     seen = set()
@@ -125,4 +124,4 @@ def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
     out.send(wire.HandCommandMsg(np.zeros(6)))
     assert wait_for(lambda: bool(seen))
     assert threading.get_ident() not in seen
-    assert threading.active_count() > before
+    assert set(threading.enumerate()) - before  # the callback thread

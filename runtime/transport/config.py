@@ -1,13 +1,14 @@
-"""``[transport]`` of the rig file: zenoh endpoints per role, stream rates, QoS knobs and the watchdog.
+"""``[transport]`` of the rig file (what both daemons share: scouting, stream rates, QoS knobs) and the
+endpoint fields that the ``[follower]`` and ``[master]`` sections add (runtime/daemons/config.py).
 
 What must hold:
 - The embedded default is a loopback rig: peer mode, multicast and gossip scouting off, the follower listening
   on ``tcp/127.0.0.1:7447``, the master connecting to it and listening on ``tcp/127.0.0.1:7448`` (so that a
   recorder can reach both: zenoh peers do not forward each other's samples).
-- :func:`zenoh_config` builds the zenoh ``Config`` for one role: the role's ``zenoh_config`` file first (TLS,
+- :func:`zenoh_config` builds the zenoh ``Config`` of one process: its ``zenoh_config`` file first (TLS,
   access control and anything else zenoh knows), then the rig file's keys on top, then ``overrides``; a key
   zenoh does not know fails with :class:`TransportConfigError` naming it.
-- The watchdog timeout is ``timeout_periods`` command periods unless ``timeout_ms`` is set.
+- Every section is flat (scalars and lists), so ``teleimpedance config defaults`` and docs/config.md show it.
 """
 from __future__ import annotations
 
@@ -30,38 +31,24 @@ class _Section(BaseModel):
 
 
 class EndpointConfig(_Section):
+    """Where one process's zenoh session listens and connects (the daemons' sections extend it)."""
+
     listen: list[str] = Field(default_factory=list, description='zenoh endpoints to listen on, e.g. "tcp/127.0.0.1:7447".')
     connect: list[str] = Field(default_factory=list, description="zenoh endpoints to connect to (retried until they answer).")
     zenoh_config: str = Field(
-        "", description="A zenoh JSON5 config file loaded first (TLS, access control); relative to the rig file.")
-
-
-class WatchdogConfig(_Section):
-    timeout_periods: float = Field(4.0, gt=0, description="Command timeout in command periods (1 / command_rate_hz).")
-    timeout_ms: float = Field(0.0, ge=0, description="Command timeout in ms; 0 = use timeout_periods.")
-    safe_mode: Literal["hold", "open", "zero_torque"] = Field(
-        "hold", description="What the hand does when commands stop: hold position, open, or zero torque.")
-    resume_commands: int = Field(
-        3, ge=1, description="Consecutive in-sequence fresh commands needed to leave the safe state.")
-    safe_on_master_gone: bool = Field(
-        True, description="Go safe at once when the master's liveliness token disappears (before the timeout).")
+        "", description="zenoh JSON5 config file loaded first (TLS, access control); relative to the rig file.")
 
 
 class TransportConfig(_Section):
+    """``[transport]``: what both daemons share."""
+
     mode: Literal["peer", "client"] = Field("peer", description="zenoh mode of both daemons.")
     multicast_scouting: bool = Field(False, description="zenoh multicast scouting (off: explicit endpoints only).")
     gossip_scouting: bool = Field(False, description="zenoh gossip scouting.")
-    follower: EndpointConfig = Field(
-        default_factory=lambda: EndpointConfig(listen=[FOLLOWER_ENDPOINT]),
-        description="Endpoints of the follower daemon.")
-    master: EndpointConfig = Field(
-        default_factory=lambda: EndpointConfig(listen=[MASTER_ENDPOINT], connect=[FOLLOWER_ENDPOINT]),
-        description="Endpoints of the master daemon.")
     command_rate_hz: float = Field(200.0, gt=0, le=5000, description="Rate at which the master publishes hand commands.")
     state_rate_hz: float = Field(200.0, gt=0, le=5000, description="Rate at which the follower publishes hand state.")
     feedback_rate_hz: float = Field(100.0, gt=0, le=5000, description="Rate at which the follower publishes feedback.")
     ping_rate_hz: float = Field(10.0, ge=0, le=1000, description="Latency pings per second from each daemon (0 = off).")
-    status_rate_hz: float = Field(2.0, gt=0, le=50, description="Rate of the status message on the status key.")
     ring_capacity: int = Field(8, ge=1, le=4096, description="Samples kept per high-rate subscriber ring (oldest dropped).")
     express: bool = Field(True, description="Send high-rate samples at once instead of batching them.")
     drop_wait_us: int = Field(
@@ -70,20 +57,6 @@ class TransportConfig(_Section):
     lowlatency: bool = Field(False, description="zenoh transport/unicast/lowlatency (needs qos off; both sides alike).")
     overrides: dict[str, Any] = Field(
         default_factory=dict, description='Extra zenoh config keys, e.g. {"transport/link/tx/lease" = 3000}.')
-    watchdog: WatchdogConfig = Field(default_factory=WatchdogConfig)
-
-    def endpoints(self, role: str) -> EndpointConfig:
-        if role == "follower":
-            return self.follower
-        if role == "master":
-            return self.master
-        return EndpointConfig()
-
-    def command_timeout_ns(self) -> int:
-        wd = self.watchdog
-        if wd.timeout_ms > 0:
-            return round(wd.timeout_ms * 1e6)
-        return round(wd.timeout_periods * 1e9 / self.command_rate_hz)
 
 
 def _insert(cfg, key: str, value: Any) -> None:
@@ -95,27 +68,29 @@ def _insert(cfg, key: str, value: Any) -> None:
 
 def zenoh_config(
     tc: TransportConfig,
-    role: str,
+    endpoints: EndpointConfig | None = None,
     *,
     base_dir: str | Path = ".",
     listen: list[str] | None = None,
     connect: list[str] | None = None,
     zenoh_file: str | None = None,
+    section: str = "follower",
 ):
-    """The ``zenoh.Config`` for ``role`` (``master``, ``follower``, or a tool: ``probe``, ``recorder``).
+    """The ``zenoh.Config`` of one process: ``tc`` plus its ``endpoints`` (a daemon's ``[follower]`` or
+    ``[master]`` section; tools pass ``listen``/``connect``/``zenoh_file`` instead).
 
-    ``listen``/``connect``/``zenoh_file`` replace the role's configured values (tools pass ``--connect``).
+    ``section`` names the rig-file section in error messages.
     """
     import zenoh
 
-    ep = tc.endpoints(role)
+    ep = endpoints if endpoints is not None else EndpointConfig()
     path = zenoh_file if zenoh_file is not None else ep.zenoh_config
     if path:
         p = Path(path)
         if not p.is_absolute():
             p = Path(base_dir) / p
         if not p.exists():
-            raise TransportConfigError(f"zenoh config file {p} not found (set transport.{role}.zenoh_config)")
+            raise TransportConfigError(f"zenoh config file {p} not found (check [{section}] zenoh_config)")
         try:
             cfg = zenoh.Config.from_file(str(p))
         except Exception as exc:

@@ -20,7 +20,7 @@ from typing import Callable, NamedTuple
 
 from ..timing import TimingStat
 from . import keys, wire
-from .config import TransportConfig, zenoh_config
+from .config import EndpointConfig, TransportConfig, zenoh_config
 from .sequence import Order, SequenceTracker
 
 
@@ -134,13 +134,17 @@ class Inlet:
 
 
 class Transport:
-    """The zenoh session of ``role`` in rig ``rig`` and everything declared on it."""
+    """The zenoh session of ``role`` in rig ``rig`` and everything declared on it.
+
+    ``endpoints`` is the role's rig-file section (``[follower]``/``[master]``); tools pass ``listen``/``connect``.
+    """
 
     def __init__(
         self,
         config: TransportConfig,
         rig: str,
         role: str,
+        endpoints: EndpointConfig | None = None,
         *,
         base_dir: str | Path = ".",
         clock: Callable[[], int] = time.monotonic_ns,
@@ -154,8 +158,8 @@ class Transport:
         self.role = keys.check_name("role", role)
         self.clock = clock
         self.source = source if source is not None else new_source_id()
-        self._zcfg = zenoh_config(config, role, base_dir=base_dir, listen=listen, connect=connect,
-                                  zenoh_file=zenoh_file)
+        self._zcfg = zenoh_config(config, endpoints, base_dir=base_dir, listen=listen, connect=connect,
+                                  zenoh_file=zenoh_file, section=role)
         self.session = None
         self.outlets: list[Outlet] = []
         self.inlets: list[Inlet] = []
@@ -170,8 +174,8 @@ class Transport:
             self.session = zenoh.open(self._zcfg)
         except Exception as exc:
             raise TransportError(
-                f"{self.role}: could not open the zenoh session: {exc}. Check transport.{self.role} endpoints "
-                "(is the port free? is the peer reachable?) and the zenoh_config file (TLS paths)."
+                f"{self.role}: could not open the zenoh session: {exc}. Check the [{self.role}] listen/connect "
+                "endpoints (is the port free? is the peer reachable?) and its zenoh_config file (TLS paths)."
             ) from exc
         return self
 

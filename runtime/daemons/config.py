@@ -1,0 +1,55 @@
+"""``[follower]`` and ``[master]`` of the rig file: each daemon's zenoh endpoints, devices and behaviour.
+
+What must hold: the defaults make the loopback demo (follower listening on ``tcp/127.0.0.1:7447``, master
+connecting to it and listening on ``tcp/127.0.0.1:7448``); every field is flat so the generated rig-file
+reference (docs/config.md) lists it; the command timeout is ``command_timeout_periods`` command periods unless
+``command_timeout_ms`` is set.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from ..transport.config import FOLLOWER_ENDPOINT, MASTER_ENDPOINT, EndpointConfig, TransportConfig
+
+
+class FollowerConfig(EndpointConfig):
+    listen: list[str] = Field(default_factory=lambda: [FOLLOWER_ENDPOINT],
+                              description="zenoh endpoints the follower listens on.")
+    connect: list[str] = Field(default_factory=list, description="zenoh endpoints the follower connects to.")
+    hand: str = Field("hand", description="Name of the hand in [devices].")
+    command_timeout_periods: float = Field(
+        4.0, gt=0, description="Watchdog: commands older than this many command periods put the hand in its safe state.")
+    command_timeout_ms: float = Field(0.0, ge=0, description="Watchdog timeout in ms; 0 = use command_timeout_periods.")
+    safe_mode: Literal["hold", "open", "zero_torque"] = Field(
+        "hold", description="What the hand does in the safe state: hold position, open, or zero torque.")
+    resume_commands: int = Field(
+        3, ge=1, description="Consecutive in-sequence fresh commands needed to leave the safe state.")
+    safe_on_master_gone: bool = Field(
+        True, description="Go safe at once when the master's liveliness token disappears (before the timeout).")
+    vibration_amplitude: float = Field(1.0, ge=0, le=1, description="Amplitude 0..1 of the contact-onset pulse.")
+    vibration_duration_s: float = Field(0.1, gt=0, le=2, description="Duration of the contact-onset pulse, s.")
+    feedback_full_scale_n: float = Field(
+        4.0, gt=0.15, description="Fingertip force (N) that gives full force feedback (the top of the F_r range).")
+
+    def command_timeout_ns(self, transport: TransportConfig) -> int:
+        if self.command_timeout_ms > 0:
+            return round(self.command_timeout_ms * 1e6)
+        return round(self.command_timeout_periods * 1e9 / transport.command_rate_hz)
+
+
+class MasterConfig(EndpointConfig):
+    listen: list[str] = Field(default_factory=lambda: [MASTER_ENDPOINT],
+                              description="zenoh endpoints the master listens on (for recorders and probes).")
+    connect: list[str] = Field(default_factory=lambda: [FOLLOWER_ENDPOINT],
+                               description="zenoh endpoints of the follower.")
+    glove: str = Field("glove", description="Name of the data glove in [devices].")
+    control_mode: Literal["position", "fixed", "adaptive"] = Field(
+        "adaptive", description="Follower control: position, fixed-gain impedance, or FL-DCP adaptive impedance.")
+    glove_window: int = Field(5, ge=1, le=200, description="Sliding-mean window of the glove filter, samples.")
+    glove_open_rad: list[float] = Field(
+        default_factory=lambda: [0.0] * 6, description="Glove flexion per hand DOF that means fully open, rad.")
+    glove_closed_rad: list[float] = Field(
+        default_factory=lambda: [2.8, 2.8, 2.8, 2.8, 1.0, 0.8],
+        description="Glove flexion per hand DOF that means fully closed, rad.")
