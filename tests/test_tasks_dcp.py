@@ -1,0 +1,127 @@
+"""DCP: learning a sigmoid K_0 → K_e, reproducing its shape toward new targets, R-driven phase."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teleimpedance.tasks.dcp import Dcp, DcpParams, DcpStiffness, sigmoid_demo
+
+
+@pytest.fixture(scope="module")
+def dcp():
+    return Dcp.from_sigmoid()
+
+
+def normalised(x, x0, xt):
+    return (np.asarray(x) - x0) / (xt - x0)
+
+
+def test_sigmoid_demo_starts_and_ends_exactly_and_is_monotone():
+    tau, x = sigmoid_demo(5.0, 1.0, 12.0, 301)
+    assert tau[0] == 0.0 and tau[-1] == 1.0
+    assert x[0] == 5.0 and x[-1] == pytest.approx(1.0, abs=1e-12)
+    assert (np.diff(x) < 0).all()
+    assert x[150] == pytest.approx(3.0)  # symmetric about the midpoint
+
+
+def test_learned_model_reproduces_the_demonstration(dcp):
+    p = dcp.params
+    tau, x = sigmoid_demo(p.k_initial, p.k_demo_final, p.sigmoid_steepness, p.demo_samples)
+    reproduced = dcp.rollout(p.k_initial, p.k_demo_final, tau)
+    err = reproduced - x
+    span = abs(p.k_demo_final - p.k_initial)
+    assert np.sqrt(np.mean(err**2)) < 0.005 * span
+    assert np.abs(err).max() < 0.01 * span
+    assert np.corrcoef(reproduced, x)[0, 1] > 0.9999
+
+
+@pytest.mark.parametrize("x0,xt", [(5.0, 1.33), (5.0, 2.5), (5.0, 4.67), (5.0, 8.0), (2.0, 4.0), (3.0, 0.5)])
+def test_new_targets_keep_the_shape_and_converge(dcp, x0, xt):
+    """Different targets (lower, higher, a mirrored direction) and starts: the normalised reproduction is the
+    demonstrated sigmoid, it reaches the target at the end of the profile and settles on it."""
+    p = dcp.params
+    tau, demo = sigmoid_demo(p.k_initial, p.k_demo_final, p.sigmoid_steepness, 201)
+    demo_shape = normalised(demo, p.k_initial, p.k_demo_final)
+    sigma = np.concatenate([tau, [1.5, 2.0, 3.0]])
+    x = dcp.rollout(x0, xt, sigma)  # direct ODE integration for this start and target
+    shape = normalised(x[: tau.size], x0, xt)
+    assert np.sqrt(np.mean((shape - demo_shape) ** 2)) < 0.005
+    assert np.corrcoef(shape, demo_shape)[0, 1] > 0.9999
+    assert abs(x[tau.size - 1] - xt) < 0.002 * abs(xt - x0)  # at the end of the demonstrated time
+    assert abs(x[-1] - xt) < 1e-4 * abs(xt - x0)  # settled
+    # the tabulated profile the loop uses equals the integration (linearity in start and target)
+    assert np.abs(dcp.profile(x0, xt, sigma) - x).max() < 1e-6 * abs(xt - x0)
+
+
+def test_target_equal_to_start_gives_a_flat_profile(dcp):
+    assert np.abs(dcp.rollout(3.0, 3.0, np.linspace(0, 2, 50)) - 3.0).max() < 1e-12
+    assert (dcp.profile(3.0, 3.0, np.linspace(0, 2, 50)) == 3.0).all()
+
+
+def test_a_flat_demonstration_is_refused():
+    with pytest.raises(ValueError):
+        Dcp.learn(np.linspace(0, 1, 50), np.full(50, 2.0))
+
+
+def test_learning_uses_the_demonstration_time_base():
+    """A demo given in seconds (0.2..1.7 s) learns the same model as on [0, 1]."""
+    tau, x = sigmoid_demo(5.0, 1.0)
+    a = Dcp.learn(tau, x)
+    b = Dcp.learn(0.2 + 1.5 * tau, x)
+    assert np.allclose(a.weights, b.weights, rtol=1e-9, atol=1e-9)
+
+
+def test_forcing_vanishes_with_the_phase(dcp):
+    assert abs(float(dcp.forcing(1e-6))) < 1e-3 * np.abs(dcp.weights).max()
+
+
+# ---------------------------------------------------------------- the R-driven stiffness in the loop
+DT = 1e-3
+
+
+def drive(stiff: DcpStiffness, forces, f_r=2.0, k_r=2.0, active=None):
+    active = np.ones(stiff.sigma.size, dtype=bool) if active is None else active
+    out = []
+    for f in forces:
+        out.append(stiff.step(np.asarray(f, dtype=float), f_r, k_r, DT, active).copy())
+    return np.array(out)
+
+
+def test_full_force_runs_the_profile_in_real_time(dcp):
+    stiff = DcpStiffness(dcp, 6)
+    n = 1500
+    k = drive(stiff, np.full((n, 6), 2.0))  # F_c = F_r: R = 1
+    t = (np.arange(n) + 1) * DT
+    expected = dcp.profile(5.0, 2.0, t / dcp.params.duration_s)
+    assert np.abs(k[:, 0] - expected).max() < 1e-9
+    assert k[-1, 0] == pytest.approx(2.0, abs=1e-3)  # converges to K_r
+    assert k[:, 0].max() < 5.0 + 5e-3 * 3.0 and k[:, 0].min() > 2.0 - 5e-3 * 3.0  # under 0.5 % overshoot
+    half = int(round(0.5 * dcp.params.duration_s / DT)) - 1
+    assert k[half, 0] == pytest.approx(3.5, abs=0.01)  # the sigmoid's midpoint at half the duration
+
+
+def test_force_above_the_reference_is_clamped_and_half_force_runs_at_half_speed(dcp):
+    a, b, c = (DcpStiffness(dcp, 1) for _ in range(3))
+    ka = drive(a, np.full((800, 1), 2.0))
+    kb = drive(b, np.full((800, 1), 7.0))  # F_c > F_r: R = 1, the same as F_r
+    kc = drive(c, np.full((1600, 1), 1.0))  # R = 0.5
+    assert np.array_equal(ka, kb)
+    assert np.abs(kc[1::2, 0] - ka[:, 0]).max() < 1e-9  # twice the time for the same phase
+
+
+def test_no_force_or_inactive_keeps_k0_and_reset_returns_to_k0(dcp):
+    stiff = DcpStiffness(dcp, 3)
+    active = np.array([True, True, False])
+    k = drive(stiff, [[0.0, 2.0, 2.0]] * 300, active=active)
+    assert (k[:, 0] == 5.0).all() and (k[:, 2] == 5.0).all() and k[-1, 1] < 4.0
+    stiff.reset(np.array([False, True, False]))
+    assert stiff.sigma[1] == 0.0 and stiff.k_s[1] == 5.0
+    negative = drive(stiff, [[-3.0, -3.0, -3.0]] * 10)  # negative force readings count as no force
+    assert (negative == 5.0).all()
+
+
+def test_parameters_are_validated():
+    with pytest.raises(ValueError):
+        DcpParams(basis_overlap=1.5)
+    with pytest.raises(ValueError):
+        DcpParams(duration_s=0.0)

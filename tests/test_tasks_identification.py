@@ -1,0 +1,88 @@
+"""Stiffness identification over the 1 s window after contact, on synthetic presses of objects."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teleimpedance.tasks.contact import HAND, ContactDetector
+from teleimpedance.tasks.fuzzy import default_stiffness_identifier
+from teleimpedance.tasks.identification import IdentificationParams, StiffnessIdentification
+
+MS = 1_000_000
+
+
+def press(stiffness_N_per_m: float, speed_m_s: float = 0.05, equilibrium_N: float = 3.0, n: int = 1600):
+    """Index fingertip force of a finger closing at ``speed`` onto an object of ``stiffness`` from t = 0.1 s,
+    levelling off at an equilibrium force (the fixed torque the finger applies)."""
+    t = np.arange(n) * 1e-3
+    f = np.minimum(stiffness_N_per_m * speed_m_s * np.clip(t - 0.1, 0, None), equilibrium_N)
+    forces = np.zeros((n, 6))
+    forces[:, 3] = f
+    return forces
+
+
+def run(forces, ident=None):
+    det = ContactDetector()
+    ident = ident or StiffnessIdentification()
+    done = []
+    for k, row in enumerate(forces):
+        stamp = k * MS
+        for ev in det.update(row, stamp):
+            if ev.finger == HAND and ev.kind == "onset":
+                ident.start(ev.time_ns)
+            elif ev.finger == HAND:
+                ident.release()
+        result = ident.sample(det.force, det.rate, det.in_contact, stamp)
+        if result is not None:
+            done.append((k, result))
+    return det, ident, done
+
+
+def test_result_at_the_end_of_the_window_from_the_peaks():
+    forces = press(200.0)  # 10 N/s ramp, reaches 3 N at 0.4 s
+    det, ident, done = run(forces)
+    assert len(done) == 1
+    k, result = done[0]
+    onset_k = result.onset_ns // MS
+    assert k - onset_k == 1000  # first sample at or after onset + 1 s
+    # peaks by hand: the largest F_n in the window is the 3 N plateau; the largest rate is the ramp's 10 N/s
+    assert result.force_N == pytest.approx(3.0)
+    assert result.rate_N_per_s == pytest.approx(10.0, rel=1e-6)
+    assert (result.F_r, result.K_r) == pytest.approx(default_stiffness_identifier().identify(3.0, 10.0))
+    assert ident.identified and ident.completed == 1
+
+
+def test_release_before_the_window_ends_aborts():
+    forces = press(500.0)
+    forces[600:, 3] = 0.0  # let go after 0.5 s of contact
+    _, ident, done = run(forces)
+    assert done == [] and ident.aborted == 1 and not ident.identified and ident.result is None
+
+
+def test_zero_window_identifies_at_the_onset_sample():
+    _, _, done = run(press(500.0), StiffnessIdentification(IdentificationParams(window_s=0.0)))
+    assert done[0][0] == done[0][1].onset_ns // MS
+
+
+def test_stiffer_objects_get_larger_references_metal_gets_the_maximum():
+    """Five stiffness classes pressed the same way: F_r and K_r never decrease with stiffness, they stay in
+    their ranges, and the (effectively rigid) metal bottle saturates both at 4 N and 5."""
+    stiffness = [150.0, 400.0, 900.0, 2500.0, 1e6]  # sponge, soft, medium, hard bottle, metal
+    results = []
+    for k in stiffness:
+        forces = press(k, equilibrium_N=1.0 + 3.5 * min(1.0, k / 2500.0))
+        results.append(run(forces)[2][0][1])
+    f_r = [r.F_r for r in results]
+    k_r = [r.K_r for r in results]
+    assert all(b >= a for a, b in zip(f_r, f_r[1:])) and all(b >= a for a, b in zip(k_r, k_r[1:]))
+    assert f_r[-1] > f_r[0] and k_r[-1] > k_r[0]
+    assert all(1.0 <= v <= 4.0 for v in f_r) and all(1.0 <= v <= 5.0 for v in k_r)
+    assert f_r[-1] == pytest.approx(4.0) and k_r[-1] == pytest.approx(5.0)
+
+
+def test_only_fingers_in_contact_contribute():
+    forces = press(200.0)
+    forces[:, 0] = 0.12  # little finger touching lightly, never in contact (below 0.15 N)
+    forces[50:60, 0] = 0.14  # its rate spikes, but it is not in contact
+    _, _, done = run(forces)
+    assert done[0][1].rate_N_per_s == pytest.approx(10.0, rel=1e-6)
