@@ -55,15 +55,18 @@ def _workdir() -> Path:
     return _tmp
 
 
-def build_stub(name: str, out_dir: str | os.PathLike | None = None) -> Path:
-    """Path of the compiled stub ``name`` (a key of :data:`STUBS`), compiling it if needed."""
+def build_stub(name: str, out_dir: str | os.PathLike | None = None, defines: dict[str, object] | None = None) -> Path:
+    """Path of the compiled stub ``name`` (a key of :data:`STUBS`), compiling it if needed.
+
+    ``defines`` become ``-DNAME=VALUE`` flags (e.g. to build a stub with another ABI version for a test).
+    """
     if name not in STUBS:
         raise KeyError(f"unknown stub {name!r}; stubs: {', '.join(STUBS)}")
     source_name, lib_name = STUBS[name]
     source = HERE / source_name
-    text = source.read_bytes()
-    digest = hashlib.sha256(text).hexdigest()[:16]
-    key = (name, str(out_dir) if out_dir else "")
+    flags = [f"-D{k}={v}" for k, v in sorted((defines or {}).items())]
+    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:16]
+    key = (name, str(out_dir) if out_dir else "", tuple(flags))
     with _lock:
         cached = _cache.get(key)
         if cached is not None and cached.exists() and cached.parent.name == digest:
@@ -71,7 +74,7 @@ def build_stub(name: str, out_dir: str | os.PathLike | None = None) -> Path:
         target_dir = Path(out_dir) if out_dir else _workdir()
         target = target_dir / digest / lib_name
         target.parent.mkdir(parents=True, exist_ok=True)
-        cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-Wall", "-pthread", "-o", str(target), str(source), "-lm"]
+        cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-Wall", "-pthread", *flags, "-o", str(target), str(source), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise StubBuildError(f"compiling {source_name} failed ({' '.join(cmd)}):\n{proc.stderr}")
