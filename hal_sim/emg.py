@@ -123,6 +123,7 @@ class EmgSignal:
             h = np.convolve(h, windowed_sinc(0.45 * self.variant.rate_hz, INTERNAL_RATE_HZ))
         self.fir = StreamingFir(h, CHANNELS)
         self._gain = 1.0 / np.sqrt(np.sum(h ** 2))  # unit variance for unit white noise
+        self.fir.process(self._rng.standard_normal((len(h), CHANNELS)))  # fill the FIR: no start-up transient
         self._weights = electrode_weights()
         self._mix_t = crosstalk_matrix(crosstalk).T
         self._buffer = np.zeros((0, CHANNELS))
