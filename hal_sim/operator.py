@@ -1,0 +1,113 @@
+"""A scripted operator: the finger flexion curves a person wearing the glove makes when closing on an object.
+
+What must hold:
+- :class:`ScriptedOperator` is a pure function of time since the trial started: ``flexion(t)`` is a
+  ``(5, 2)`` array in rad (thumb → pinky, proximal → distal joint; 0 = open, larger = more flexed) and
+  ``abduction(t)`` a ``(5,)`` array in rad (only the thumb's moves: its opposition, which drives the hand's
+  thumb rotation).
+- Each finger rests open, then closes with a minimum-jerk profile (smooth in position, velocity and
+  acceleration) from 0 to its target flexion, holds, and opens again at ``release_s`` if that is set. The thumb
+  opposes (abduction) first, during ``thumb_lead_s`` before its own closing starts.
+- Per-trial variability: the onset, the closing duration, each finger's stagger and each target's amplitude are
+  drawn from ``numpy.random.default_rng((seed, trial))``, so a trial is reproducible from its two integers and
+  different trials differ. ``trial_parameters`` says what was drawn.
+
+The nominal profile closes to 45° + 50° per finger (95° total flexion; the sim hand's fingers touch the
+object's walls at 80°, so a unit glove→hand scale overshoots by 15°) and opposes the thumb by 60° with
+20° + 20° of bend (the walls expect 60° rotation and 30° bend).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_DEG = np.pi / 180.0
+
+
+def min_jerk(s: np.ndarray | float) -> np.ndarray:
+    """Minimum-jerk blend 10s³ − 15s⁴ + 6s⁵ of ``s`` clipped to [0, 1]."""
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+def _default_flexion() -> np.ndarray:
+    return np.array(
+        [[20.0, 20.0], [45.0, 50.0], [45.0, 50.0], [45.0, 50.0], [45.0, 50.0]]  # thumb, index, middle, ring, pinky
+    ) * _DEG
+
+
+@dataclass(frozen=True)
+class GraspProfile:
+    """Nominal closing motion and the spread of its per-trial variability."""
+
+    onset_s: float = 0.3  # fingers start closing this long after the trial starts
+    close_s: float = 0.8  # duration of the closing motion
+    flexion_rad: np.ndarray = field(default_factory=_default_flexion)  # (5, 2) target flexion
+    thumb_abduction_rad: float = 60.0 * _DEG  # thumb opposition target
+    thumb_lead_s: float = 0.25  # the thumb opposes during this time before the closing starts
+    release_s: float | None = None  # open again at this time after the trial start (None: keep holding)
+    # Variability (standard deviations): onset (s), closing duration (relative), per-finger stagger (s),
+    # per-joint amplitude (relative).
+    onset_jitter_s: float = 0.05
+    duration_jitter: float = 0.10
+    stagger_jitter_s: float = 0.02
+    amplitude_jitter: float = 0.05
+
+
+@dataclass(frozen=True)
+class TrialParameters:
+    onset_s: np.ndarray  # (5,) each finger's closing onset
+    close_s: float
+    flexion_rad: np.ndarray  # (5, 2)
+    thumb_abduction_rad: float
+
+
+class ScriptedOperator:
+    """Finger curves of one trial of one seeded operator."""
+
+    def __init__(self, profile: GraspProfile | None = None, *, seed: int = 0, trial: int = 0) -> None:
+        self.profile = profile if profile is not None else GraspProfile()
+        self.seed = int(seed)
+        self.trial = int(trial)
+        p = self.profile
+        flex = np.asarray(p.flexion_rad, dtype=np.float64)  # a rig file gives nested lists
+        if flex.shape != (5, 2):
+            raise ValueError(f"flexion_rad must have shape (5, 2) (thumb → pinky, proximal → distal), got {flex.shape}")
+        rng = np.random.default_rng((self.seed, self.trial))
+        onset = p.onset_s + rng.normal(0.0, p.onset_jitter_s)
+        stagger = rng.normal(0.0, p.stagger_jitter_s, 5)
+        close = p.close_s * max(0.2, 1.0 + rng.normal(0.0, p.duration_jitter))
+        amp = np.clip(1.0 + rng.normal(0.0, p.amplitude_jitter, (5, 2)), 0.5, 1.5)
+        abd = p.thumb_abduction_rad * float(np.clip(1.0 + rng.normal(0.0, p.amplitude_jitter), 0.5, 1.5))
+        self.parameters = TrialParameters(
+            onset_s=np.maximum(onset + stagger, p.thumb_lead_s),
+            close_s=close,
+            flexion_rad=flex * amp,
+            thumb_abduction_rad=abd,
+        )
+
+    def _closure(self, t: float) -> np.ndarray:
+        """(5,) fraction closed per finger at ``t``."""
+        q = self.parameters
+        frac = min_jerk((t - q.onset_s) / q.close_s)
+        release = self.profile.release_s
+        if release is not None and t > release:
+            frac = frac * (1.0 - min_jerk((t - release) / q.close_s))
+        return frac
+
+    def flexion(self, t: float) -> np.ndarray:
+        """(5, 2) joint flexion in rad at ``t`` s after the trial start."""
+        return self.parameters.flexion_rad * self._closure(t)[:, None]
+
+    def abduction(self, t: float) -> np.ndarray:
+        """(5,) abduction in rad; the thumb's opposes ahead of its closing."""
+        q = self.parameters
+        start = q.onset_s[0] - self.profile.thumb_lead_s
+        frac = float(min_jerk((t - start) / self.profile.thumb_lead_s))
+        release = self.profile.release_s
+        if release is not None and t > release:
+            frac *= 1.0 - float(min_jerk((t - release) / q.close_s))
+        out = np.zeros(5)
+        out[0] = q.thumb_abduction_rad * frac
+        return out

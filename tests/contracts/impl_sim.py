@@ -1,0 +1,31 @@
+"""The MuJoCo sim devices go through the contract suites: SimHand in lockstep and in real-time mode (paced by
+a virtual "wall" clock so the suite stays deterministic), SimGlove on a virtual clock."""
+from teleimpedance.hal_sim.glove import SimGlove
+from teleimpedance.hal_sim.hand import SimHand
+from teleimpedance.runtime.clock import VirtualClock
+
+from .harness import Subject
+
+
+def _lockstep_hand() -> Subject:
+    hand = SimHand("soft_bottle")
+    return Subject(hand, advance=hand.world.advance)
+
+
+def _realtime_hand() -> Subject:
+    wall = VirtualClock()
+    hand = SimHand("hard_bottle", realtime=True, clock=wall)
+    return Subject(hand, advance=lambda s: wall.advance(int(s * 1e9)))
+
+
+def _glove(motors: str):
+    def factory() -> Subject:
+        clock = VirtualClock()
+        glove = SimGlove(clock=clock, motors=motors, seed=1)
+        return Subject(glove, advance=lambda s: clock.advance(int(s * 1e9)))
+
+    return factory
+
+
+HAND = [("sim", _lockstep_hand), ("sim-realtime", _realtime_hand)]
+GLOVE = [("sim", _glove("all")), ("sim-nova2", _glove("nova2"))]
