@@ -7,4 +7,5 @@ MODULES: tuple[str, ...] = (
     "teleimpedance.runtime.commands.config_cmd",
     "teleimpedance.runtime.commands.devices",
     "teleimpedance.runtime.commands.demo",
+    "teleimpedance.runtime.commands.calibrate",
 )
