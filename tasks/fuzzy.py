@@ -389,9 +389,10 @@ class IdentifierParams:
     both inputs live on the normalised universe ``[0, 1]`` with five evenly spaced terms (XS at 0 … XL at 1,
     half triangles at the bounds); the scale factors are the reciprocals of the physical full scale, so
     ``force_full_scale_N`` of force and ``rate_full_scale_N_per_s`` of rate are "XL". The defaults are ours
-    (not from the paper), sized for an Inspire-like hand: 4 N is the top of the F_r range, and the rate scale
-    is the rise rate of a 4 N grasp on a stiff object within ~0.1 s. Calibrate per rig: choose them so the
-    stiffest object saturates both inputs.
+    (not from the paper), sized for an Inspire-like hand: 4 N is the top of the F_r range; 300 N/s is the
+    initial force rate of a fingertip closing at about 5 cm/s on a 6000 N/m object (a hard plastic bottle),
+    so the soft objects of hal_sim (250–2000 N/m) spread over XS..L and only rigid ones saturate. Calibrate
+    per rig and operator speed: the stiffest object should saturate both inputs, the softest stay near XS.
 
     Outputs: F_r in [1, 4] N and K_r in [1, 5] (paper §3.1) with five symmetric triangles peaked evenly from
     the bottom to the top of the range. The paper's Figure 5b shows the very hard object at exactly 4 N and 5,
@@ -401,7 +402,7 @@ class IdentifierParams:
     """
 
     force_full_scale_N: float = 4.0  # 1/α1 = 1/β1
-    rate_full_scale_N_per_s: float = 40.0  # 1/α2 = 1/β2
+    rate_full_scale_N_per_s: float = 300.0  # 1/α2 = 1/β2
     force_range_N: tuple[float, float] = (1.0, 4.0)  # F_r (paper §3.1)
     stiffness_range: tuple[float, float] = (1.0, 5.0)  # K_r (paper §3.1), stiffness coefficient
 

@@ -1,0 +1,109 @@
+"""Glove flexion → hand joint targets: sliding-window mean filter, then a scale transform (Hu et al. 2025, §3).
+
+What must hold:
+- Input: glove flexion in rad, shape (5, 2), fingers thumb → pinky, joints proximal → distal (the
+  ``DataGlove`` contract); larger = more flexed.
+- Filter: the mean of the last ``window`` samples per joint (before ``window`` samples exist, the mean of those
+  seen). A sample with a NaN or infinity is not used: the previous valid sample is repeated in its place and
+  ``rejected`` counts it.
+- Scale transform: each hand DOF (Inspire order little, ring, middle, index, thumb bend, thumb rotation) takes a
+  weighted sum ``a`` of glove joints (``weights``, shape (6, 10) over the flattened (5, 2) flexion), and maps it
+  linearly from the glove range [``glove_open_rad``, ``glove_closed_rad``] onto [``lower``, ``upper``] of the hand:
+  ``q = lower + (upper − lower) · clip((a − open) / (closed − open), 0, 1)``. The result is always within the
+  limits passed at construction.
+- ``update`` returns an internal buffer (overwritten by the next call) and allocates nothing.
+
+Default routing: little ← pinky (both joints), ring ← ring, middle ← middle, index ← index (both joints),
+thumb bend ← thumb distal joint, thumb rotation ← thumb proximal joint. The default glove ranges are typical
+operator flexions (a finger's two joints sum to about 2.8 rad in a fist); calibrate them per operator.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def default_weights() -> np.ndarray:
+    """(6, 10) routing matrix: row = hand DOF, column = glove joint ``finger * 2 + joint``."""
+    w = np.zeros((6, 10))
+    for dof, glove_finger in enumerate((4, 3, 2, 1)):  # little←pinky, ring←ring, middle←middle, index←index
+        w[dof, 2 * glove_finger] = 1.0
+        w[dof, 2 * glove_finger + 1] = 1.0
+    w[4, 1] = 1.0  # thumb bend ← thumb distal
+    w[5, 0] = 1.0  # thumb rotation ← thumb proximal
+    return w
+
+
+@dataclass(frozen=True)
+class GloveMappingParams:
+    """Filter length and scale transform; the paper names both steps but gives no numbers (ours documented)."""
+
+    window: int = 5  # samples in the sliding mean (25 ms at the glove's 200 Hz)
+    weights: np.ndarray = field(default_factory=default_weights)
+    glove_open_rad: tuple[float, ...] = (0.0,) * 6
+    glove_closed_rad: tuple[float, ...] = (2.8, 2.8, 2.8, 2.8, 1.0, 0.8)
+
+    def __post_init__(self) -> None:
+        if self.window < 1:
+            raise ValueError("window must be >= 1")
+        if np.asarray(self.weights).shape != (6, 10):
+            raise ValueError("weights must have shape (6, 10)")
+        span = np.asarray(self.glove_closed_rad, float) - np.asarray(self.glove_open_rad, float)
+        if span.shape != (6,) or not (span != 0).all():
+            raise ValueError("glove_open_rad and glove_closed_rad need 6 values each and must differ")
+
+
+class GloveMapper:
+    """Stateful filter + scale transform; see the module docstring."""
+
+    def __init__(self, lower, upper, params: GloveMappingParams | None = None) -> None:
+        self.params = params or GloveMappingParams()
+        self.lower = np.asarray(lower, dtype=float).copy()
+        self.upper = np.asarray(upper, dtype=float).copy()
+        if self.lower.shape != (6,) or self.upper.shape != (6,) or not (self.lower < self.upper).all():
+            raise ValueError("lower and upper must be (6,) arrays with lower < upper")
+        p = self.params
+        self._ring = np.zeros((p.window, 10))
+        self._count = 0
+        self._slot = 0
+        self._last = np.zeros(10)
+        self._mean = np.zeros(10)
+        self._weights = np.asarray(p.weights, dtype=float).copy()
+        self._open = np.asarray(p.glove_open_rad, dtype=float)
+        self._inv_span = 1.0 / (np.asarray(p.glove_closed_rad, dtype=float) - self._open)
+        self._range = self.upper - self.lower
+        self._a = np.zeros(6)
+        self.target = self.lower.copy()
+        self.rejected = 0
+
+    def update(self, flexion: np.ndarray) -> np.ndarray:
+        """One glove sample (5, 2) in rad → the 6 hand joint targets in rad (Inspire order)."""
+        flat = np.asarray(flexion, dtype=float).reshape(10)
+        if np.isfinite(flat).all():
+            self._last[:] = flat
+        else:
+            self.rejected += 1
+            if self._count == 0:
+                return self.target
+        ring = self._ring
+        ring[self._slot] = self._last
+        self._slot = (self._slot + 1) % ring.shape[0]
+        if self._count < ring.shape[0]:
+            self._count += 1
+        np.sum(ring[: self._count] if self._count < ring.shape[0] else ring, axis=0, out=self._mean)
+        self._mean *= 1.0 / self._count
+        a = self._a
+        np.dot(self._weights, self._mean, out=a)
+        a -= self._open
+        a *= self._inv_span
+        np.clip(a, 0.0, 1.0, out=a)
+        np.multiply(a, self._range, out=self.target)
+        self.target += self.lower
+        np.clip(self.target, self.lower, self.upper, out=self.target)
+        return self.target
+
+    @property
+    def filtered_flexion(self) -> np.ndarray:
+        """The current sliding-window mean, (5, 2) rad."""
+        return self._mean.reshape(5, 2)

@@ -1,0 +1,313 @@
+"""The follower's 1 kHz hand step: target filter → contact → stiffness identification → DCP → impedance.
+
+One :class:`HandPipeline` turns a :class:`~teleimpedance.runtime.hal.HandState` and the operator's joint
+target into a :class:`~teleimpedance.runtime.hal.HandCommand`, plus what the master and the recorder need
+(contact events, F_n, F_r, K_r, K_s). :class:`HandPipelineTask` wraps it as a scheduler task around a hand
+device given at construction.
+
+Modes (``set_mode``; switching resets the DCP phase, keeps contact and identification):
+
+- ``"position"`` — the baseline: the filtered target as a position command, nothing else.
+- ``"fixed"`` — fixed-gain impedance throughout: K = ``impedance.k_fixed``.
+- ``"adaptive"`` — FL-DCP (paper §2.4): fixed gain until the hand has been in contact for the identification
+  window; then, for each finger in contact, K_s from the DCP K_0 → K_r whose phase is driven by
+  R = min(F_n, F_r)/F_r, and its closing torque capped at (F_r + margin)·moment_arm so the static fingertip
+  force stays at or under F_r. A finger that releases goes back to K_0; a hand release forgets F_r/K_r.
+
+A hand with the ``"torque"`` capability gets torques (and the target as positions). A hand without it gets the
+force-limited position equivalent (target angle + FORCE_SET threshold + speed, see
+:mod:`~teleimpedance.tasks.impedance`), with the threshold capped at F_r in adaptive mode.
+
+What must hold: ``update`` does bounded work, allocates only the returned ``HandCommand`` (its arrays are
+internal buffers, overwritten by the next step: copy what you keep) and the event tuple on steps that have
+events; a non-finite target is not used (the previous target is held and ``bad_targets`` counts it).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+import numpy as np
+
+from teleimpedance.runtime.hal import DexterousHand, HandCommand, HandState
+
+from .contact import DOF_FINGER, HAND, NO_EVENTS, ContactDetector, ContactEvent, ContactParams
+from .dcp import Dcp, DcpParams, DcpStiffness
+from .identification import Identification, IdentificationParams, StiffnessIdentification
+from .impedance import ImpedanceParams, force_limited_threshold, impedance_torque
+
+Mode = Literal["position", "fixed", "adaptive"]
+MODES: tuple[str, ...] = ("position", "fixed", "adaptive")
+#: DOFs whose closing torque the adaptive force ceiling limits (the five fingertips, not thumb rotation).
+CEILING_DOFS = np.array([True, True, True, True, True, False])
+
+
+@dataclass(frozen=True)
+class HandPipelineParams:
+    """Everything the hand step needs, one dataclass per stage (values and units documented there)."""
+
+    mode: Mode = "adaptive"
+    target_cutoff_hz: float = 20.0  # follower-side low-pass of the (200 Hz, held) target; ours
+    contact: ContactParams = field(default_factory=ContactParams)
+    identification: IdentificationParams = field(default_factory=IdentificationParams)
+    dcp: DcpParams = field(default_factory=DcpParams)
+    impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.dcp.k_initial != self.impedance.k_fixed:
+            raise ValueError(
+                f"dcp.k_initial ({self.dcp.k_initial}) must equal impedance.k_fixed ({self.impedance.k_fixed}): "
+                "the DCP starts from the fixed gain used before contact"
+            )
+        if not self.target_cutoff_hz > 0:
+            raise ValueError("target_cutoff_hz must be > 0")
+
+
+class HandStepResult:
+    """What one step produced. A single instance is reused: read it before the next step.
+
+    ``command``: the HandCommand to write; ``events``: contact events of this step; ``forces`` / ``rates``:
+    F_n (N) and Ḟ_n (N/s) per finger (little..thumb); ``contact``: per-finger contact; ``hand_contact``;
+    ``identified``: whether F_r/K_r are valid (else NaN); ``identification``: the finished
+    :class:`Identification` on the step that completed it, else ``None``; ``k_s``: stiffness coefficient per
+    DOF in effect (N·m/rad = coefficient × stiffness_scale); ``torques``: the commanded torques (torque mode).
+    """
+
+    __slots__ = (
+        "command", "events", "forces", "rates", "contact", "hand_contact", "identified", "identification",
+        "F_r", "K_r", "k_s", "torques", "mode",
+    )
+
+    def __init__(self) -> None:
+        self.command: HandCommand | None = None
+        self.events: tuple[ContactEvent, ...] = NO_EVENTS
+        self.identification: Identification | None = None
+        self.F_r = math.nan
+        self.K_r = math.nan
+        self.identified = False
+        self.hand_contact = False
+
+
+class HandPipeline:
+    """Compose the hand stages for one control period; see the module docstring."""
+
+    def __init__(
+        self,
+        lower,
+        upper,
+        params: HandPipelineParams | None = None,
+        *,
+        torque_capable: bool = True,
+        dcp: Dcp | None = None,
+    ) -> None:
+        self.params = params or HandPipelineParams()
+        p = self.params
+        self.lower = np.asarray(lower, dtype=float).copy()
+        self.upper = np.asarray(upper, dtype=float).copy()
+        if self.lower.shape != (6,) or self.upper.shape != (6,) or not (self.lower < self.upper).all():
+            raise ValueError("lower and upper must be (6,) arrays with lower < upper")
+        self.torque_capable = torque_capable
+        self.contact = ContactDetector(p.contact)
+        self.identification = StiffnessIdentification(p.identification)
+        self.dcp = dcp or Dcp.from_sigmoid(p.dcp)
+        if self.dcp.params.k_initial != p.impedance.k_fixed:
+            raise ValueError("the DCP's k_initial must equal impedance.k_fixed")
+        self.stiffness = DcpStiffness(self.dcp, 6)
+        self.gains = p.impedance.arrays()
+        self._k_fixed_nm = p.impedance.k_fixed * self.gains.scale
+        self._mode: Mode = p.mode
+        self._dof_finger = np.asarray(DOF_FINGER)
+        self._target = np.zeros(6)
+        self._filtered = np.zeros(6)
+        self._filtered_prev = np.zeros(6)
+        self._target_rate = np.zeros(6)
+        self._have_target = False
+        self._k = np.full(6, p.impedance.k_fixed)  # stiffness coefficient in effect
+        self._k_nm = np.zeros(6)
+        self._k_adapted = False
+        self._dof_force = np.zeros(6)
+        self._dof_contact = np.zeros(6, dtype=bool)
+        self._no_ceiling = np.ones(6, dtype=bool)
+        self._tau = np.zeros(6)
+        self._tau_scratch = np.zeros(6)
+        self._tau_low = -self.gains.torque_limit
+        self._tau_high = self.gains.torque_limit.copy()
+        self._force_cap = np.full(6, p.impedance.force_cap_N)
+        self._force_limit = np.zeros(6)
+        self._omega = 2.0 * math.pi * p.target_cutoff_hz
+        self.bad_targets = 0
+        self.steps = 0
+        r = self.result = HandStepResult()
+        r.forces = self.contact.force
+        r.rates = self.contact.rate
+        r.contact = self.contact.in_contact
+        r.k_s = self._k
+        r.torques = self._tau
+        r.mode = self._mode
+
+    # ------------------------------------------------------------------ mode
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    def set_mode(self, mode: Mode) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self._mode = mode
+        self.result.mode = mode
+        self.stiffness.reset()
+
+    # ------------------------------------------------------------------ step
+    def update(self, state: HandState, target: np.ndarray, now_ns: int, period_s: float) -> HandStepResult:
+        """One control period: returns :attr:`result` (reused) with the command to write."""
+        p = self.params
+        r = self.result
+        dt = period_s if period_s > 0.0 else 1e-3
+        self.steps += 1
+
+        # 1. target: hold the last good one on NaN, clip to the limits, low-pass, differentiate.
+        target = np.asarray(target, dtype=float)
+        if target.shape == (6,) and math.isfinite(sum(target.tolist())):
+            np.maximum(target, self.lower, out=self._target)
+            np.minimum(self._target, self.upper, out=self._target)
+            if not self._have_target:
+                self._filtered[:] = self._target
+                self._have_target = True
+        else:
+            self.bad_targets += 1
+            if not self._have_target:
+                self._target[:] = state.positions
+                self._filtered[:] = state.positions
+                self._have_target = True
+        # first-order low-pass: q_f += a (q_t − q_f); its rate is the step divided by dt
+        gain = 1.0 - math.exp(-self._omega * dt)
+        rate = self._target_rate
+        np.subtract(self._target, self._filtered, out=rate)
+        rate *= gain / dt
+        np.multiply(rate, dt, out=self._tau_scratch)
+        self._filtered += self._tau_scratch
+
+        # 2. contact (3-sample mean, rate, hysteresis) and its consequences.
+        contact = self.contact
+        events = contact.update(state.forces, state.stamp_ns)
+        r.events = events
+        if events:
+            self._on_events(events)
+        r.hand_contact = contact.hand_contact
+
+        # 3. identification window (running peaks; one fuzzy evaluation when the window closes).
+        ident = self.identification
+        r.identification = ident.sample(contact.force, contact.rate, contact.in_contact, state.stamp_ns)
+        identified = ident.identified
+        if identified != r.identified or r.identification is not None:
+            r.identified = identified
+            r.F_r = ident.result.F_r if identified else math.nan
+            r.K_r = ident.result.K_r if identified else math.nan
+
+        if self._mode == "position":
+            r.command = HandCommand(positions=self._filtered)
+            return r
+
+        # 4. stiffness per DOF: K_0 (the fixed gain) or the DCP's K_s.
+        adaptive = identified and self._mode == "adaptive"
+        if adaptive:
+            contact.force.take(self._dof_finger, out=self._dof_force)
+            self._k[:] = self.stiffness.step(self._dof_force, r.F_r, r.K_r, dt, self._dof_contact)
+            np.multiply(self._k, self.gains.scale, out=self._k_nm)
+            k_nm = self._k_nm
+        else:
+            if self._k_adapted:
+                self._k.fill(p.impedance.k_fixed)
+            k_nm = self._k_fixed_nm
+        self._k_adapted = adaptive
+
+        # 5. impedance (torque mode) or its force-limited position equivalent.
+        if self.torque_capable:
+            high = self.gains.torque_limit
+            if adaptive:
+                high = self._tau_high
+                np.multiply(self.gains.moment_arm, r.F_r + p.impedance.force_margin_N, out=high)
+                np.minimum(high, self.gains.torque_limit, out=high)
+                np.copyto(high, self.gains.torque_limit, where=self._no_ceiling)
+            impedance_torque(
+                k_nm, self.gains.damping, self._filtered, self._target_rate, state.positions,
+                state.velocities, self.gains.feedforward, self._tau_low, high, out=self._tau,
+                scratch=self._tau_scratch,
+            )
+            r.command = HandCommand(positions=self._filtered, torques=self._tau)
+        else:
+            cap = self._force_cap
+            if adaptive:
+                cap.fill(min(p.impedance.force_cap_N, r.F_r + p.impedance.force_margin_N))
+                np.copyto(cap, p.impedance.force_cap_N, where=self._no_ceiling)
+            else:
+                cap.fill(p.impedance.force_cap_N)
+            force_limited_threshold(
+                k_nm, self._filtered, state.positions, self.gains.moment_arm, p.impedance.force_floor_N,
+                cap, out=self._force_limit,
+            )
+            r.command = HandCommand(positions=self._filtered, max_forces=self._force_limit, speeds=self.gains.speed)
+        return r
+
+    def _on_events(self, events: tuple[ContactEvent, ...]) -> None:
+        for ev in events:
+            if ev.finger == HAND:
+                if ev.kind == "onset":
+                    self.identification.start(ev.time_ns)
+                else:
+                    self.identification.release()
+                    self.stiffness.reset()
+            elif ev.kind == "release":
+                self.stiffness.reset(self._dof_finger == ev.finger)
+        self.contact.in_contact.take(self._dof_finger, out=self._dof_contact)
+        # DOFs that keep the plain torque limit / force cap: thumb rotation and fingers not in contact
+        np.logical_not(self._dof_contact, out=self._no_ceiling)
+        self._no_ceiling |= ~CEILING_DOFS
+
+
+class HandPipelineTask:
+    """Scheduler task: read the hand, run :class:`HandPipeline`, write the command.
+
+    ``target_source()`` (optional) returns the newest operator target (6,) in rad or ``None`` (keep the previous
+    one); without a source, call :meth:`set_target`. Until a first target exists the hand holds its measured
+    position. ``on_result(result)`` (optional) runs after the write, on the loop thread: the place to feed a
+    :class:`~teleimpedance.tasks.vibrotactile.GloveFeedback` or a transport publisher. It must not block.
+    """
+
+    def __init__(
+        self,
+        hand: DexterousHand,
+        params: HandPipelineParams | None = None,
+        *,
+        pipeline: HandPipeline | None = None,
+        target_source: Callable[[], np.ndarray | None] | None = None,
+        on_result: Callable[[HandStepResult], None] | None = None,
+        name: str = "hand_pipeline",
+    ) -> None:
+        self.name = name
+        self.hand = hand
+        self.pipeline = pipeline or HandPipeline(
+            hand.limits.lower, hand.limits.upper, params, torque_capable="torque" in hand.capabilities
+        )
+        self.target_source = target_source
+        self.on_result = on_result
+        self._target: np.ndarray | None = None
+        self.last_sent: HandCommand | None = None
+
+    def set_target(self, q_target) -> None:
+        self._target = np.array(q_target, dtype=float)
+
+    def step(self, now_ns: int, period_s: float) -> None:
+        state = self.hand.read()
+        if self.target_source is not None:
+            newest = self.target_source()
+            if newest is not None:
+                self._target = newest
+        target = self._target if self._target is not None else state.positions
+        result = self.pipeline.update(state, target, now_ns, period_s)
+        self.last_sent = self.hand.write(result.command)
+        if self.on_result is not None:
+            self.on_result(result)

@@ -1,0 +1,277 @@
+"""The follower hand step: modes, identification → DCP → impedance, force ceiling, the scheduler task."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from teleimpedance.hal_sim.memory import MemoryGlove, MemoryHand
+from teleimpedance.runtime.clock import VirtualClock
+from teleimpedance.runtime.hal import HandState
+from teleimpedance.runtime.scheduler import Scheduler
+from teleimpedance.tasks.contact import HAND
+from teleimpedance.tasks.dcp import Dcp
+from teleimpedance.tasks.hand_pipeline import HandPipeline, HandPipelineParams, HandPipelineTask
+from teleimpedance.tasks.impedance import ImpedanceParams
+from teleimpedance.tasks.vibrotactile import HAND_FINGER_LOCATION, GloveFeedback
+
+MS = 1_000_000
+LOWER = np.zeros(6)
+UPPER = np.deg2rad([157.7, 157.7, 157.7, 157.7, 66.6, 75.0])
+
+
+@pytest.fixture(scope="module")
+def dcp():
+    return Dcp.from_sigmoid()
+
+
+def pipeline(dcp, mode="adaptive", torque=True, **kw) -> HandPipeline:
+    return HandPipeline(LOWER, UPPER, HandPipelineParams(mode=mode, **kw), torque_capable=torque, dcp=dcp)
+
+
+def state(k: int, q=None, forces=None, v=None) -> HandState:
+    z = np.zeros(6)
+    return HandState(
+        z.copy() if q is None else np.asarray(q, float), z.copy() if v is None else np.asarray(v, float),
+        z.copy() if forces is None else np.asarray(forces, float), k * MS,
+    )
+
+
+# ---------------------------------------------------------------------------------------- position mode
+def test_position_mode_filters_clips_and_holds_bad_targets(dcp):
+    p = pipeline(dcp, "position")
+    first = np.full(6, 0.5)
+    r = p.update(state(0), first, 0, 1e-3)
+    assert r.command.torques is None and r.command.max_forces is None
+    assert r.command.positions == pytest.approx(first)  # the first target starts the filter, no transient
+    target = np.array([1.0, 1.0, 1.0, 1.0, 9.0, -1.0])  # beyond the limits on the thumb DOFs
+    out = [p.update(state(k), target, k * MS, 1e-3).command.positions.copy() for k in range(1, 101)]
+    clipped = np.clip(target, LOWER, UPPER)
+    tau = 1.0 / (2 * math.pi * 20.0)
+    expected_after_8ms = clipped + (first - clipped) * math.exp(-8e-3 / tau)
+    assert out[7] == pytest.approx(expected_after_8ms, abs=1e-12)
+    assert out[-1] == pytest.approx(clipped, abs=1e-4)
+    before = out[-1].copy()
+    held = p.update(state(101), np.array([np.nan] * 6), 101 * MS, 1e-3).command.positions
+    assert p.bad_targets == 1 and held == pytest.approx(before + (clipped - before) * (1 - math.exp(-1e-3 / tau)))
+
+
+# ------------------------------------------------------------------------------------------ fixed mode
+def test_fixed_mode_torque_law(dcp):
+    p = pipeline(dcp, "fixed")
+    target = np.full(6, 0.4)
+    for k in range(300):  # let the target filter settle: q̇_d → 0
+        r = p.update(state(k, q=np.full(6, 0.1), v=np.full(6, 0.5)), target, k * MS, 1e-3)
+    # K = 5 × 0.1 N·m/rad, D = 0.004 N·m·s/rad: τ = 0.5·0.3 + 0.004·(0 − 0.5) = 0.148 N·m
+    assert r.command.torques == pytest.approx(np.full(6, 0.148), abs=1e-6)
+    r = p.update(state(300, q=np.full(6, -3.0)), target, 300 * MS, 1e-3)
+    assert r.command.torques == pytest.approx(np.full(6, 0.5))  # saturated at the torque limit
+
+
+# --------------------------------------------------------------------------------------- adaptive mode
+def contact_trace(n=3000, touch_ms=100, release_ms=2600, fingers=(0, 1, 2, 3, 4), level=3.0, slope=20.0):
+    t = np.arange(n) * 1e-3
+    f = np.clip((t - touch_ms * 1e-3) * slope, 0.0, level)
+    f[t >= release_ms * 1e-3] = 0.0
+    forces = np.zeros((n, 6))
+    for i in fingers:
+        forces[:, i] = f
+    return forces
+
+
+def test_adaptive_sequence_open_loop(dcp):
+    """Forces pressed on four fingers (ring stays free), then released: fixed gain, identification after
+    the 1 s window, K_s sliding from K_0 to K_r on the fingers in contact, the torque ceiling, and reset."""
+    p = pipeline(dcp, "adaptive")
+    forces = contact_trace(fingers=(0, 2, 3, 4))
+    target = np.full(6, 1.2)
+    q = np.full(6, 0.6)
+    log = []
+    for k in range(forces.shape[0]):
+        r = p.update(state(k, q=q, forces=forces[k]), target, k * MS, 1e-3)
+        log.append((k, r.events, r.identified, r.F_r, r.K_r, r.k_s.copy(), r.command.torques.copy(),
+                    r.identification))
+    onsets = [(k, e.finger) for k, events, *_ in log for e in events if e.kind == "onset"]
+    onset_k = onsets[0][0]
+    assert {f for _, f in onsets} == {0, 2, 3, 4, HAND}
+    done = [(k, ident) for k, *_, ident in log if ident is not None]
+    assert len(done) == 1 and done[0][0] == onset_k + 1000
+    k_id, ident = done[0]
+    assert ident.force_N == pytest.approx(3.0) and ident.rate_N_per_s == pytest.approx(20.0, rel=1e-6)
+    f_r, k_r = p.identification.identifier.identify(3.0, 20.0)
+    assert (ident.F_r, ident.K_r) == pytest.approx((f_r, k_r))
+    # before identification: fixed gain everywhere, F_r unknown
+    _, _, identified, F_r, _, k_s, torques, _ = log[k_id - 1]
+    assert not identified and math.isnan(F_r) and (k_s == 5.0).all()
+    # after: the contact fingers' K_s follows the DCP from K_0 to K_r; the free ring finger keeps K_0
+    k_after = np.array([entry[5] for entry in log[k_id:2500]])
+    steps = np.arange(1, k_after.shape[0] + 1) * 1e-3
+    expected = dcp.profile(5.0, k_r, steps / dcp.params.duration_s)
+    for dof in (0, 2, 3, 4, 5):  # thumb rotation (5) follows the thumb (4)
+        assert k_after[:, dof] == pytest.approx(expected, abs=1e-9)
+    assert (k_after[:, 1] == 5.0).all()
+    assert k_after[-1, 3] == pytest.approx(k_r, abs=1e-3)
+    # the ceiling: closing torque of contact fingertips <= F_r·r; thumb rotation and the ring keep 0.5 N·m
+    _, _, _, F_r, _, k_s, torques, _ = log[2500]
+    arm = p.params.impedance.moment_arm_m
+    assert F_r == pytest.approx(f_r)
+    for dof in (0, 2, 3, 4):
+        assert torques[dof] == pytest.approx(min(k_s[dof] * 0.1 * 0.6, F_r * arm))
+    assert torques[1] == pytest.approx(0.5 * 0.6) and torques[5] == pytest.approx(k_s[5] * 0.1 * 0.6)
+    # release: F_r forgotten, K back to K_0
+    _, _, identified, F_r, K_r, k_s, _, _ = log[-1]
+    assert not identified and math.isnan(F_r) and math.isnan(K_r) and (k_s == 5.0).all()
+
+
+def test_torqueless_hand_gets_force_limited_position_commands(dcp):
+    p = pipeline(dcp, "adaptive", torque=False)
+    forces = contact_trace(fingers=(3,))
+    target = np.full(6, 1.5)
+    q = np.full(6, 0.5)
+    caps = []
+    for k in range(2000):
+        r = p.update(state(k, q=q, forces=forces[k]), target, k * MS, 1e-3)
+        assert r.command.torques is None
+        caps.append(r.command.max_forces.copy())
+        assert (r.command.speeds == 3.5).all()
+    # before identification: K·ε/r = 0.5·1.0/0.05 = 10 N (the cap); after: the index finger capped at F_r
+    assert caps[500][3] == pytest.approx(10.0, abs=1e-3)
+    assert caps[-1][3] == pytest.approx(p.result.F_r)
+    assert caps[-1][2] == pytest.approx(10.0, abs=1e-3)
+
+
+def test_mode_switch_resets_the_dcp(dcp):
+    p = pipeline(dcp, "adaptive")
+    forces = contact_trace(fingers=(3,))
+    for k in range(1500):
+        r = p.update(state(k, forces=forces[k]), np.full(6, 1.0), k * MS, 1e-3)
+    assert r.k_s[3] < 5.0
+    p.set_mode("fixed")
+    r = p.update(state(1500, forces=forces[1500]), np.full(6, 1.0), 1500 * MS, 1e-3)
+    assert (r.k_s == 5.0).all() and r.identified  # identification survives the switch
+    with pytest.raises(ValueError):
+        p.set_mode("torque")
+
+
+def test_inconsistent_parameters_are_refused():
+    with pytest.raises(ValueError, match="k_initial"):
+        HandPipelineParams(impedance=ImpedanceParams(k_fixed=3.0))
+    with pytest.raises(ValueError):
+        HandPipelineParams(mode="impedance")
+
+
+# ------------------------------------------------------------------------------- closed loop on a plant
+R_ARM = 0.05
+Q_CONTACT = 0.6
+
+
+def grasp(dcp, mode: str, k_obj: float, seconds: float = 2.5) -> tuple[float, float]:
+    """Five fingers closing onto an object of stiffness k_obj (N/m) at the fingertips, 5 cm from the joint.
+    Torque mode: I q̈ = τ − F·r − b q̇ (2 sub-steps per 1 ms control step); position mode: an ideal position
+    servo (q = target). The operator closes to 0.6 rad past contact over 0.5 s. Returns (mean force over the
+    last 0.5 s, F_r)."""
+    p = pipeline(dcp, mode)
+    inertia, viscous, sub = 2e-4, 1e-2, 2  # hal_sim's armature and joint damping
+    q = np.zeros(6)
+    qd = np.zeros(6)
+    n = int(seconds * 1000)
+    hist = []
+    for k in range(n):
+        t = k * 1e-3
+        target = np.full(6, min(1.0, t / 0.5) * (Q_CONTACT + 0.6))
+        f = k_obj * R_ARM * np.clip(q - Q_CONTACT, 0.0, None)
+        f[5] = 0.0
+        r = p.update(HandState(q.copy(), qd.copy(), f, k * MS), target, k * MS, 1e-3)
+        if mode == "position":
+            q = r.command.positions.copy()
+            qd = np.zeros(6)
+        else:
+            tau = r.command.torques
+            h = 1e-3 / sub
+            for _ in range(sub):
+                f_now = k_obj * R_ARM * np.clip(q - Q_CONTACT, 0.0, None)
+                f_now[5] = 0.0
+                qd += (tau - f_now * R_ARM - viscous * qd) / inertia * h
+                q += qd * h
+        hist.append(f[3])
+    return float(np.mean(hist[-500:])), p.result.F_r
+
+
+def test_closed_loop_force_ordering_and_ceiling(dcp):
+    objects = {"sponge": 300.0, "soft_bottle": 1000.0, "hard_bottle": 4000.0}
+    forces = {m: {o: grasp(dcp, m, k) for o, k in objects.items()} for m in ("position", "fixed", "adaptive")}
+    for obj in objects:
+        pos, fix, ada = forces["position"][obj][0], forces["fixed"][obj][0], forces["adaptive"][obj]
+        assert pos > fix > ada[0], (obj, pos, fix, ada)
+        assert ada[0] <= ada[1] + 0.05  # at or under F_r (static ceiling), small dynamic margin
+    for mode in forces:
+        values = [forces[mode][o][0] for o in objects]
+        assert all(b >= a - 1e-9 for a, b in zip(values, values[1:])), (mode, values)
+
+
+# ------------------------------------------------------------------------------- the scheduler task
+def run_task(torque: bool):
+    clock = VirtualClock()
+    hand = MemoryHand(clock=clock.now_ns)
+    if not torque:
+        hand.capabilities = frozenset({"position", "force_limited_position"})
+    glove = MemoryGlove(clock=clock.now_ns)
+    for dev in (hand, glove):
+        dev.configure()
+        dev.activate()
+    feedback = GloveFeedback(glove)
+    results = []
+
+    def on_result(r):
+        results.append((r.events, r.contact.copy()))
+        feedback(r.events, r.forces)
+
+    task = HandPipelineTask(hand, HandPipelineParams(mode="adaptive"), on_result=on_result)
+    task.set_target(np.full(6, 1.0))
+    forces = contact_trace(n=2500, touch_ms=200, release_ms=2000, fingers=(1, 3))
+    tick = {"k": 0}
+
+    def physics(now_ns):  # the lockstep "simulator": next tick's fingertip forces
+        tick["k"] += 1
+        if tick["k"] < forces.shape[0]:
+            hand.inject(forces=forces[tick["k"]])
+
+    hand.inject(forces=forces[0])
+    sched = Scheduler(1000.0, clock=clock)
+    sched.add_task(task)
+    sched.add_hook(physics)
+    sched.run(cycles=2400)
+    return hand, glove, task, forces, results
+
+
+@pytest.mark.parametrize("torque", [True, False])
+def test_task_on_the_scheduler_writes_every_tick_and_vibrates_once_per_onset(torque):
+    hand, glove, task, forces, results = run_task(torque)
+    assert len(hand.sent) == 2400 and len(glove.sent) == 2400
+    sent = hand.sent[-1500]
+    if torque:
+        assert sent.torques is not None and sent.max_forces is None
+    else:
+        assert sent.torques is None and sent.max_forces is not None
+    pulses = [(k, loc) for k, cmd in enumerate(glove.sent) for loc in cmd.vibration]
+    fn = np.convolve(forces[:, 3], np.ones(3) / 3)[: forces.shape[0]]
+    cross = int(np.argmax(fn > 0.15))
+    # ring and index touch together: one pulse each, in the period where F_n crosses 0.15 N
+    assert sorted(pulses) == sorted([(cross, HAND_FINGER_LOCATION[1]), (cross, HAND_FINGER_LOCATION[3])])
+    assert task.pipeline.identification.completed == 1
+
+
+def test_update_is_fast_enough_for_1khz(dcp):
+    """Generous bound; benchmarks/bench_hand_step.py measures the real figure."""
+    p = pipeline(dcp, "adaptive")
+    forces = contact_trace()
+    states = [state(k, forces=forces[k]) for k in range(1500)]
+    target = np.full(6, 1.0)
+    times = []
+    for k, s in enumerate(states):
+        t0 = time.perf_counter()
+        p.update(s, target, k * MS, 1e-3)
+        times.append(time.perf_counter() - t0)
+    assert np.median(times) < 1e-3
