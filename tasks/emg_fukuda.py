@@ -24,8 +24,12 @@ import numpy as np
 from teleimpedance.runtime.hal import DeviceError, EmgSensor
 
 from .biquad import SosFilter, butter_sos
+from .emg_luo import MODES, use_per_sample
 
 _EPS = 1e-12
+#: "auto" mode crossover: a vectorised block (one sosfilt call plus state conversion) costs about as much as
+#: this many per-sample steps (benchmarks/bench_emg.py).
+BLOCK_THRESHOLD = 64
 
 
 @dataclass(frozen=True)
@@ -132,11 +136,12 @@ class FukudaTaskStats:
 class FukudaEmgTask:
     """Scheduler task at 1 kHz: read the sensor, update F_EMG (:attr:`force`) and x(n) (:attr:`features`).
 
-    ``per_sample=True`` runs the per-sample path (the benchmark's control-thread figure); the block path gives
-    the same numbers. Sensor errors are counted and the outputs keep their last values.
+    ``mode`` as in :class:`~teleimpedance.tasks.emg_luo.LuoStiffnessTask` (``"auto"``: per sample below
+    :data:`BLOCK_THRESHOLD` rows, vectorised above; same numbers). Sensor errors are counted and the outputs keep
+    their last values.
     """
 
-    def __init__(self, sensor: EmgSensor, params: FukudaParams = FukudaParams(), *, per_sample: bool = True,
+    def __init__(self, sensor: EmgSensor, params: FukudaParams = FukudaParams(), *, mode: str = "auto",
                  on_output: Callable[[int, float, list[float]], None] | None = None,
                  name: str = "emg-fukuda") -> None:
         if sensor.channels != params.channels:
@@ -144,7 +149,9 @@ class FukudaEmgTask:
         self.name = name
         self.sensor = sensor
         self.pipeline = FukudaPipeline(params)
-        self.per_sample = per_sample
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
         self.on_output = on_output
         self.stats = FukudaTaskStats()
         self.force = 0.0
@@ -163,7 +170,7 @@ class FukudaEmgTask:
         self.stats.samples += n
         if block.saturated is not None:
             self.stats.saturated_samples += int(block.saturated.any(axis=1).sum())
-        if self.per_sample:
+        if use_per_sample(self.mode, n, BLOCK_THRESHOLD):
             for row in block.samples.tolist():
                 self.force = self.pipeline.push_sample(row)
             self.features = self.pipeline.features()

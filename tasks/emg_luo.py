@@ -259,6 +259,15 @@ def calibrate(rest_samples, mvc_samples, params: LuoParams = LuoParams(), channe
 
 
 # ----------------------------------------------------------------------------------------------- task
+MODES = ("auto", "sample", "block")
+#: In "auto" mode, blocks with fewer rows than this run the per-sample path (see benchmarks/bench_emg.py).
+BLOCK_THRESHOLD = 24
+
+
+def use_per_sample(mode: str, n: int, threshold: int = BLOCK_THRESHOLD) -> bool:
+    return mode == "sample" or (mode == "auto" and n < threshold)
+
+
 @dataclass
 class LuoTaskStats:
     samples: int = 0
@@ -278,6 +287,11 @@ class LuoStiffnessTask:
     then ramps linearly to ``safe_stiffness`` over ``ramp_s`` and stays there. When samples come back the
     pipeline restarts warm from the new data (no stale history) and ā moves to the tracked value at no more
     than the full range per ``recover_s``, so a returning signal cannot step the stiffness.
+
+    ``mode``: ``"sample"`` runs :meth:`LuoPipeline.push_sample` on every row, ``"block"`` one vectorised
+    :meth:`LuoPipeline.push_block`, ``"auto"`` (default) per sample for blocks shorter than
+    :data:`BLOCK_THRESHOLD` rows (numpy's per-call overhead dominates there) and per block above. Both paths
+    give the same numbers.
     """
 
     def __init__(
@@ -289,7 +303,7 @@ class LuoStiffnessTask:
         ramp_s: float = 1.0,
         safe_stiffness: float | None = None,
         recover_s: float = 0.5,
-        per_sample: bool = False,
+        mode: str = "auto",
         on_output: Callable[[int, float], None] | None = None,
         name: str = "emg-luo",
     ) -> None:
@@ -303,7 +317,9 @@ class LuoStiffnessTask:
         if not params.a_min <= self.safe_stiffness <= params.a_max:
             raise ValueError("safe_stiffness must lie in [a_min, a_max]")
         self.recover_rate = (params.a_max - params.a_min) / max(recover_s, 1e-9)  # per second
-        self.per_sample = per_sample
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
         self.on_output = on_output
         self.stats = LuoTaskStats()
         self.stiffness = self.safe_stiffness
@@ -334,7 +350,7 @@ class LuoStiffnessTask:
             if lost:
                 first = block.samples[0]
                 self.pipeline.reset(fill=float(np.abs(first).sum()))
-            if self.per_sample:
+            if use_per_sample(self.mode, n):
                 for row in block.samples.tolist():
                     target = self.pipeline.push_sample(row)
             else:

@@ -114,7 +114,7 @@ def test_force_estimate_tracks_activation(fitted):
 def test_task_counts_saturation_and_survives_empty_reads():
     sensor = MemoryEmg(rate_hz=1000.0)
     sensor.configure()
-    task = FukudaEmgTask(sensor, FukudaParams(rest_mean=(0.0,) * 8, mvc=(100.0,) * 8), per_sample=False)
+    task = FukudaEmgTask(sensor, FukudaParams(rest_mean=(0.0,) * 8, mvc=(100.0,) * 8), mode="block")
     task.step(0, 0.001)
     assert task.stats.samples == 0 and task.force == 0.0
     sensor.push([1, 2], [[127.0] * 8, [10.0] * 8])

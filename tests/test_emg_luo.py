@@ -143,8 +143,8 @@ def test_estimated_stiffness_tracks_activation(calibrated):
 
 def test_grip_tracks_too_and_per_sample_mode_gives_the_same_stiffness(calibrated):
     base, cal = calibrated
-    a_block, truth, _ = run_luo(cal.apply(base), "grip-steps", 8.0, seed=2)
-    a_sample, _, _ = run_luo(cal.apply(base), "grip-steps", 8.0, seed=2, per_sample=True)
+    a_block, truth, _ = run_luo(cal.apply(base), "grip-steps", 8.0, seed=2, mode="block")
+    a_sample, _, _ = run_luo(cal.apply(base), "grip-steps", 8.0, seed=2, mode="sample")
     assert np.corrcoef(a_block, truth)[0, 1] >= 0.9
     assert np.max(np.abs(a_block - a_sample)) < 1e-9
 
