@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 
@@ -76,8 +77,6 @@ def fingertip_indentation(world, finger: str = "index") -> float:
 
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    import mujoco
-
     out = np.zeros(9)
     mujoco.mju_quat2Mat(out, np.asarray(q, dtype=np.float64))
     return out.reshape(3, 3)

@@ -3,18 +3,20 @@
 What must hold:
 - :class:`ScriptedOperator` is a pure function of time since the trial started: ``flexion(t)`` is a
   ``(5, 2)`` array in rad (thumb → pinky, proximal → distal joint; 0 = open, larger = more flexed) and
-  ``abduction(t)`` a ``(5,)`` array in rad (only the thumb's moves: its opposition, which drives the hand's
-  thumb rotation).
+  ``abduction(t)`` a ``(5,)`` array in rad (only the thumb's moves).
 - Each finger rests open, then closes with a minimum-jerk profile (smooth in position, velocity and
-  acceleration) from 0 to its target flexion, holds, and opens again at ``release_s`` if that is set. The thumb
-  opposes (abduction) first, during ``thumb_lead_s`` before its own closing starts.
+  acceleration) from 0 to its target flexion, holds, and opens again at ``release_s`` if that is set. The
+  thumb's proximal joint (its opposition across the palm) and its abduction lead: they move during the
+  ``thumb_lead_s`` before the thumb's own onset, so the thumb is opposed before it bends.
 - Per-trial variability: the onset, the closing duration, each finger's stagger and each target's amplitude are
   drawn from ``numpy.random.default_rng((seed, trial))``, so a trial is reproducible from its two integers and
   different trials differ. ``trial_parameters`` says what was drawn.
 
-The nominal profile closes to 45° + 50° per finger (95° total flexion; the sim hand's fingers touch the
-object's walls at 80°, so a unit glove→hand scale overshoots by 15°) and opposes the thumb by 60° with
-20° + 20° of bend (the walls expect 60° rotation and 30° bend).
+Nominal amplitudes are chosen for ``teleimpedance.tasks.glove_mapping``'s default scale transform (finger
+DOF ← proximal + distal over 2.8 rad; thumb bend ← thumb distal over 1.0 rad; thumb rotation ← thumb
+proximal over 0.8 rad): fingers 45° + 50° map to 93° of hand flexion, 13° past the object walls at 80°; the
+thumb's 36.7° proximal maps to 60° of rotation (where its wall is) and its 34.4° distal to 40° of bend,
+10° past the wall at 30°. See docs/simulation.md.
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ def min_jerk(s: np.ndarray | float) -> np.ndarray:
 
 def _default_flexion() -> np.ndarray:
     return np.array(
-        [[20.0, 20.0], [45.0, 50.0], [45.0, 50.0], [45.0, 50.0], [45.0, 50.0]]  # thumb, index, middle, ring, pinky
+        [[36.7, 34.4], [45.0, 50.0], [45.0, 50.0], [45.0, 50.0], [45.0, 50.0]]  # thumb, index, middle, ring, pinky
     ) * _DEG
 
 
@@ -41,11 +43,11 @@ def _default_flexion() -> np.ndarray:
 class GraspProfile:
     """Nominal closing motion and the spread of its per-trial variability."""
 
-    onset_s: float = 0.3  # fingers start closing this long after the trial starts
+    onset_s: float = 0.5  # fingers start closing this long after the trial starts
     close_s: float = 0.8  # duration of the closing motion
     flexion_rad: np.ndarray = field(default_factory=_default_flexion)  # (5, 2) target flexion
-    thumb_abduction_rad: float = 60.0 * _DEG  # thumb opposition target
-    thumb_lead_s: float = 0.25  # the thumb opposes during this time before the closing starts
+    thumb_abduction_rad: float = 30.0 * _DEG  # thumb abduction target (moves with the opposition)
+    thumb_lead_s: float = 0.4  # the thumb opposes (proximal joint, abduction) during this time before its onset
     release_s: float | None = None  # open again at this time after the trial start (None: keep holding)
     # Variability (standard deviations): onset (s), closing duration (relative), per-finger stagger (s),
     # per-joint amplitude (relative).
@@ -87,27 +89,28 @@ class ScriptedOperator:
             thumb_abduction_rad=abd,
         )
 
-    def _closure(self, t: float) -> np.ndarray:
-        """(5,) fraction closed per finger at ``t``."""
-        q = self.parameters
-        frac = min_jerk((t - q.onset_s) / q.close_s)
+    def _opened(self, t: float):
+        """Factor (1 → 0) of the release that starts at ``release_s``."""
         release = self.profile.release_s
-        if release is not None and t > release:
-            frac = frac * (1.0 - min_jerk((t - release) / q.close_s))
-        return frac
+        if release is None or t <= release:
+            return 1.0
+        return 1.0 - min_jerk((t - release) / self.parameters.close_s)
+
+    def _opposition(self, t: float) -> float:
+        """Fraction of the thumb's opposition done at ``t`` (it ends at the thumb's onset)."""
+        lead = self.profile.thumb_lead_s
+        start = self.parameters.onset_s[0] - lead
+        return float(min_jerk((t - start) / lead)) if lead > 0 else float(t >= start)
 
     def flexion(self, t: float) -> np.ndarray:
         """(5, 2) joint flexion in rad at ``t`` s after the trial start."""
-        return self.parameters.flexion_rad * self._closure(t)[:, None]
+        q = self.parameters
+        frac = np.repeat(min_jerk((t - q.onset_s) / q.close_s)[:, None], 2, axis=1)
+        frac[0, 0] = self._opposition(t)
+        return q.flexion_rad * frac * self._opened(t)
 
     def abduction(self, t: float) -> np.ndarray:
-        """(5,) abduction in rad; the thumb's opposes ahead of its closing."""
-        q = self.parameters
-        start = q.onset_s[0] - self.profile.thumb_lead_s
-        frac = float(min_jerk((t - start) / self.profile.thumb_lead_s))
-        release = self.profile.release_s
-        if release is not None and t > release:
-            frac *= 1.0 - float(min_jerk((t - release) / q.close_s))
+        """(5,) abduction in rad; only the thumb's moves, with its opposition."""
         out = np.zeros(5)
-        out[0] = q.thumb_abduction_rad * frac
+        out[0] = self.parameters.thumb_abduction_rad * self._opposition(t) * float(self._opened(t))
         return out

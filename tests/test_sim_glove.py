@@ -30,23 +30,37 @@ def test_min_jerk_endpoints_and_midpoint():
 def test_nominal_curve_rests_closes_and_holds():
     op = ScriptedOperator(quiet())
     np.testing.assert_allclose(op.flexion(0.0), 0.0)
-    np.testing.assert_allclose(op.flexion(0.29), 0.0)  # onset at 0.3 s
-    mid = op.flexion(0.3 + 0.4)  # halfway through the 0.8 s closing
+    np.testing.assert_allclose(op.flexion(0.49)[1:], 0.0)  # fingers start at 0.5 s
+    mid = op.flexion(0.5 + 0.4)  # halfway through the 0.8 s closing
     np.testing.assert_allclose(mid[1], np.array([45, 50]) * DEG / 2)
-    np.testing.assert_allclose(op.flexion(1.1), op.flexion(5.0))
+    np.testing.assert_allclose(op.flexion(1.3), op.flexion(5.0))
     np.testing.assert_allclose(op.flexion(5.0)[1:], np.tile(np.array([45, 50]) * DEG, (4, 1)))
-    np.testing.assert_allclose(op.flexion(5.0)[0], np.array([20, 20]) * DEG)
-    ts = np.linspace(0, 1.2, 241)
+    np.testing.assert_allclose(op.flexion(5.0)[0], np.array([36.7, 34.4]) * DEG)
+    ts = np.linspace(0, 1.5, 301)
     index = np.array([op.flexion(t)[1, 0] for t in ts])
     assert (np.diff(index) >= -1e-12).all()
 
 
-def test_thumb_opposes_before_the_fingers_close():
+def test_thumb_opposes_before_it_bends():
     op = ScriptedOperator(quiet())
-    assert op.abduction(0.0)[0] == 0.0
-    assert op.abduction(0.3)[0] == pytest.approx(60 * DEG)  # lead 0.25 s, done at the onset
-    assert op.flexion(0.3).max() == 0.0
+    assert op.flexion(0.09)[0, 0] == 0.0 and op.abduction(0.09)[0] == 0.0  # the lead starts at 0.5 - 0.4 s
+    assert op.flexion(0.3)[0, 0] == pytest.approx(36.7 * DEG / 2)  # half opposed half-way through the lead
+    assert op.flexion(0.5)[0, 0] == pytest.approx(36.7 * DEG)  # fully opposed at the onset ...
+    assert op.abduction(0.5)[0] == pytest.approx(30 * DEG)
+    assert op.flexion(0.5)[0, 1] == 0.0  # ... before the thumb's distal joint starts to bend
     np.testing.assert_allclose(op.abduction(2.0)[1:], 0.0)
+
+
+def test_nominal_profile_maps_past_the_object_walls_with_the_default_glove_mapping():
+    # tasks.glove_mapping defaults: finger DOF <- (proximal + distal) / 2.8 rad, thumb bend <- distal / 1.0 rad,
+    # thumb rotation <- proximal / 0.8 rad, each onto the hand's full range (157.7, 66.6, 75 deg).
+    f = ScriptedOperator(quiet()).flexion(5.0)
+    finger = f[1].sum() / 2.8 * 157.7
+    bend = f[0, 1] / 1.0 * 66.6
+    rotation = f[0, 0] / 0.8 * 75.0
+    assert 90 < finger < 100  # walls at 80 deg
+    assert rotation == pytest.approx(60.0, abs=0.5)  # the thumb wall's rotation
+    assert 35 < bend < 45  # thumb wall at 30 deg
 
 
 def test_release_opens_the_hand_again():
@@ -69,7 +83,7 @@ def test_variability_has_the_profile_spread():
     onset = np.array([o.parameters.onset_s[1] for o in ops])
     amp = np.array([o.parameters.flexion_rad[1, 0] / (45 * DEG) for o in ops])
     close = np.array([o.parameters.close_s for o in ops])
-    assert onset.mean() == pytest.approx(0.3, abs=0.01)
+    assert onset.mean() == pytest.approx(0.5, abs=0.01)
     assert onset.std() == pytest.approx(np.hypot(0.05, 0.02), rel=0.15)
     assert amp.mean() == pytest.approx(1.0, abs=0.01) and amp.std() == pytest.approx(0.05, rel=0.15)
     assert close.std() / close.mean() == pytest.approx(0.10, rel=0.15)
@@ -84,13 +98,13 @@ def test_glove_samples_at_its_rate_and_flags_repeats_as_stale():
     clock.advance(10 * MS)
     s1 = glove.read()
     assert s1.flags & flags.STALE and s1.stamp_ns == s0.stamp_ns  # same 20 ms sample
-    clock.advance(690 * MS)  # 0.70 s into the trial: halfway through the closing
+    clock.advance(890 * MS)  # 0.90 s into the trial: halfway through the closing
     s2 = glove.read()
-    assert s2.flags == 0 and s2.stamp_ns == 1_700 * MS
+    assert s2.flags == 0 and s2.stamp_ns == 1_900 * MS
     np.testing.assert_allclose(s2.flexion[1], np.array([45, 50]) * DEG / 2)
     assert s2.flexion.shape == (5, 2) and s2.abduction.shape == (5,)
     clock.advance(5 * MS)
-    assert glove.read().stamp_ns == 1_700 * MS  # the newest sample at or before now
+    assert glove.read().stamp_ns == 1_900 * MS  # the newest sample at or before now
 
 
 def test_start_trial_restarts_time_and_redraws_the_operator():

@@ -30,7 +30,7 @@ from teleimpedance.runtime.clock import RealClock
 
 #: Fingertips in touch-sensor and object-wall order.
 FINGERTIPS: tuple[str, ...] = ("little", "ring", "middle", "index", "thumb")
-#: DOF names in Inspire wire order; the hand's tendons, motors and ``<dof>_pos``/``<dof>_vel`` sensors use them.
+#: DOF names in Inspire wire order; the hand's DOF tendons and actuators carry these names.
 HAND_DOFS: tuple[str, ...] = ("little", "ring", "middle", "index", "thumb_bend", "thumb_rotation")
 
 
