@@ -29,15 +29,20 @@
      FRICTIONLOSS 0: stiction would add a dead band to the measured stiffness.
   Link masses and inertias are explicit <inertial> elements (aluminium-tube links of a light cobot).
 
-  Collision filtering: only the tool tip (contype 2, conaffinity 1) and the table (contype 1, conaffinity 2)
-  collide, so the links never touch each other or the table and the tip touches only the table.
-  Contact softness: SOLREF 5 ms time constant, damping ratio 1 (a firm rubber-coated tabletop);
-  FRICTION 0.3 tip/table (a brush dragged over a laminate surface).
+  Contact: every geom has contype = conaffinity = 0; the only contact is the explicit <pair> tip/table below,
+  so the links never touch each other or the table. SimArm(table=False) disables contacts altogether.
+     SOLREF 5 ms time constant, damping ratio 1: a firm rubber-coated tabletop.
+     FRICTION 0.3 (a brush dragged over a laminate surface), elliptic cone (option cone="elliptic").
+     SOLREFFRICTION "-1e4 -1" (direct stiffness/damping; the stiffness is irrelevant for friction): almost no
+               soft-constraint damping on the friction dimensions. With the default (the normal's solref) the
+               damping of the slip velocity, projected onto the cone while sliding, pushes the tip off the table
+               every few steps: a sliding tip then hops by ~0.1 mm and the measured contact force becomes a train
+               of 100 N one-step impulses instead of a steady K * depth. Sticking is unaffected.
 -->
 <mujoco model="arm6">
   <compiler angle="degree" autolimits="true"/>
   <!-- TIMESTEP 1 ms: one physics step per 1 kHz control tick; the impedance law runs every step. -->
-  <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <option timestep="0.001" integrator="implicitfast" cone="elliptic" gravity="0 0 -9.81"/>
   <visual>
     <global offwidth="800" offheight="600"/>
   </visual>
@@ -59,8 +64,7 @@
           contype="0" conaffinity="0"/>
     <!-- TABLE: top surface z = 0, 0.6 m deep (x 0.15..0.75), 0.8 m wide (y -0.4..0.4). -->
     <geom name="table" type="box" pos="0.45 0 -0.02" size="0.30 0.40 0.02" rgba="0.55 0.45 0.35 1"
-          contype="1" conaffinity="2" condim="3" friction="0.3 0.005 0.0001" solref="0.005 1"
-          solimp="0.95 0.99 0.001"/>
+          contype="0" conaffinity="0"/>
 
     <body name="base" pos="0 0 0" childclass="arm">
       <geom name="pedestal" type="cylinder" pos="0 0 -0.20" size="0.07 0.20" rgba="0.3 0.3 0.32 1"/>
@@ -92,10 +96,8 @@
                   <!-- TOOL = 0.10 m from the wrist centre to the tip (0.05 hand + 0.05 tool), 0.3 kg -->
                   <inertial pos="0.025 0 0" mass="0.3" diaginertia="0.0001 0.0002 0.0002"/>
                   <geom name="tool" fromto="0 0 0 0.035 0 0" size="0.012"/>
-                  <!-- the brush tip: the only colliding arm geom (contype 2, conaffinity 1) -->
-                  <geom name="tip" type="sphere" pos="0.05 0 0" size="0.015" contype="2" conaffinity="1"
-                        condim="3" friction="0.3 0.005 0.0001" solref="0.005 1" solimp="0.95 0.99 0.001"
-                        rgba="0.9 0.6 0.2 1"/>
+                  <!-- the brush tip: the only arm geom that touches anything (the <pair> below) -->
+                  <geom name="tip" type="sphere" pos="0.05 0 0" size="0.015" rgba="0.9 0.6 0.2 1"/>
                   <site name="ee" pos="0.05 0 0" size="0.005"/>
                 </body>
               </body>
@@ -105,6 +107,11 @@
       </body>
     </body>
   </worldbody>
+
+  <contact>
+    <pair name="tip_table" geom1="tip" geom2="table" condim="3" friction="0.3 0.3 0.005 0.0001 0.0001"
+          solref="0.005 1" solreffriction="-1e4 -1" solimp="0.95 0.99 0.001"/>
+  </contact>
 
   <actuator>
     <!-- TAU_MAX per joint in N*m: shoulder and elbow carry the arm (about 15 N*m of gravity at full reach). -->
