@@ -149,8 +149,12 @@ def test_rate_limit_holds_on_the_real_clock(lib, stub):
     stamps = np.array([r.stamp_ns for r in stub.records(start, call="send")])
     g.finalize()  # its safe action is sent at once, outside the rate limit: not counted above
     gaps = np.diff(stamps)
-    assert 30 <= len(stamps) <= 42
-    assert gaps.min() >= 4.9 * MS  # the stub's own CLOCK_MONOTONIC stamps
+    assert 10 <= len(stamps) <= 42  # at most 200 Hz over 0.2 s (+ edges); fewer when the machine is busy
+    # The stub stamps each send after the shim calls of its flush while the driver decides on the time before
+    # them, so a preempted flush shortens the next gap as seen here; the exact spacing is checked on the
+    # virtual clock above. Here: the rate over the run and the typical gap.
+    assert (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9) <= 200.0
+    assert np.median(gaps) >= 4.9 * MS
     assert worst < 0.005  # write() never waits for the rate window
 
 

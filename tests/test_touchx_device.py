@@ -35,7 +35,8 @@ def stub(tmp_path, monkeypatch):
 
 @pytest.fixture
 def touchx(lib, stub):
-    dev = TouchX(library=lib, stale_timeout_s=0.2)
+    # Generous timeouts: a busy CI machine may pause this process for tens of ms.
+    dev = TouchX(library=lib, stale_timeout_s=0.3, force_timeout_s=1.0)
     yield dev
     dev.finalize()
 
@@ -68,8 +69,9 @@ def test_buttons_are_the_hd_bitmask(touchx, stub):
 
 def test_reads_between_servo_ticks_are_flagged_stale(touchx, stub):
     touchx.configure()
-    stub.block.update_rate_hz = 50  # 20 ms ticks: back-to-back reads see the same tick
     stub.wait_ticks(2)
+    stub.block.stall = 1  # no new servo tick from here on
+    time.sleep(0.005)
     first = touchx.read()
     second = touchx.read()
     assert first.flags & F.STALE == 0
@@ -94,7 +96,7 @@ def test_force_is_clamped_to_the_nominal_max_read_at_startup(touchx, stub):
 
 
 def test_max_force_setting_caps_below_the_nominal(lib, stub):
-    dev = TouchX(library=lib, max_force=2.0)
+    dev = TouchX(library=lib, max_force=2.0, force_timeout_s=1.0)
     try:
         dev.configure()
         dev.activate()
@@ -189,9 +191,10 @@ def test_stalled_servo_loop_becomes_unavailable(touchx, stub):
     fresh(touchx, stub)
     stub.block.stall = 1
     time.sleep(0.01)
+    touchx.read()  # may still see a tick that was in flight
     stale = touchx.read()
     assert stale.flags & F.STALE
-    time.sleep(0.25)
+    time.sleep(0.5)
     with pytest.raises(DeviceUnavailable, match="no servo tick"):
         touchx.read()
     assert touchx.state == "error"
@@ -202,20 +205,20 @@ def test_killed_host_becomes_unavailable(touchx, stub):
     fresh(touchx, stub)
     os.kill(touchx._layout.host_pid, signal.SIGKILL)
     touchx._proc.wait(timeout=5)
-    time.sleep(0.25)
+    time.sleep(0.5)
     with pytest.raises(DeviceUnavailable, match="device host exited"):
         touchx.read()
 
 
 def test_host_zeroes_a_stale_force_command(lib, stub):
-    dev = TouchX(library=lib, force_timeout_s=0.03)
+    dev = TouchX(library=lib, force_timeout_s=0.15)
     try:
         dev.configure()
         dev.activate()
         dev.write([0.0, 0.0, 1.0])
         stub.wait_ticks(5)
         assert stub.forces()[2][-1][2] == 1.0
-        time.sleep(0.08)
+        time.sleep(0.3)
         stub.wait_ticks(3)
         np.testing.assert_array_equal(stub.forces()[2][-1], [0.0, 0.0, 0.0])
         stub.wait_ticks(70)  # the host publishes its counters every 64 ticks

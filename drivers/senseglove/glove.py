@@ -6,7 +6,7 @@ memory of the SGConnect process (SenseCom), so each shim call is short, and the 
 What must hold:
 - ``read()`` polls hand angles at most ``poll_hz`` (the Nova updates at about 60 Hz, devices.md §4.5; between
   polls the previous reading comes back flagged STALE), converts them (:mod:`.convert`) and flags clamped or
-  non-finite values; a lost glove gives STALE readings for ``connection_timeout_s``, then the device fails with
+  non-finite values (the arrays of a reading are read-only: STALE repeats share them); a lost glove gives STALE readings for ``connection_timeout_s``, then the device fails with
   :class:`DeviceUnavailable` (``configure()`` reconnects).
 - Haptic commands (``write``) are rate-limited to ``haptic_rate_hz`` (the glove's 200 Hz): a command is flushed
   (``sg_set_*`` then one ``sg_send``) at once if the last flush is at least one period old, otherwise it waits
@@ -190,6 +190,7 @@ class SenseGlove(DataGlove):
         flag = 0
         last_f = self._last.flexion if self._last is not None else np.zeros((5, 2))
         last_a = self._last.abduction if self._last is not None else np.zeros(5)
+        flexion, abduction = np.array(flexion), np.array(abduction)
         bad_f, bad_a = ~np.isfinite(flexion), ~np.isfinite(abduction)
         if bad_f.any() or bad_a.any():
             flexion[bad_f], abduction[bad_a] = last_f[bad_f], last_a[bad_a]
@@ -199,6 +200,8 @@ class SenseGlove(DataGlove):
         clipped_a = np.clip(abduction, -ABDUCTION_LIMIT, ABDUCTION_LIMIT)
         if not (np.array_equal(clipped_f, flexion) and np.array_equal(clipped_a, abduction)):
             flag |= F.CLAMPED
+        clipped_f.flags.writeable = False  # shared by the STALE repeats of this reading
+        clipped_a.flags.writeable = False
         self._last = GloveState(clipped_f, clipped_a, now, flag)
         self._fresh = True
         return self._last
@@ -207,7 +210,7 @@ class SenseGlove(DataGlove):
         last = self._last
         if last is None:
             return GloveState(np.zeros((5, 2)), np.zeros(5), self._clock(), F.STALE)
-        return GloveState(last.flexion.copy(), last.abduction.copy(), last.stamp_ns, last.flags | F.STALE)
+        return GloveState(last.flexion, last.abduction, last.stamp_ns, last.flags | F.STALE)
 
     def read_imu(self) -> np.ndarray | None:
         """The glove IMU's orientation quaternion (w, x, y, z), relative to magnetic north; None if not available."""

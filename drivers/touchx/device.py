@@ -11,7 +11,8 @@ What must hold:
   setting); ``write()`` clamps the force norm to it and the host clamps again before HD_CURRENT_FORCE.
 - ``read()``: position in m (HD mm / 1000), velocity in m/s, rotation = upper-left 3 × 3 of the column-major
   HD_CURRENT_TRANSFORM, buttons = HD_CURRENT_BUTTONS bitmask, ``stamp_ns`` = CLOCK_MONOTONIC of the servo tick;
-  :data:`~teleimpedance.runtime.hal.flags.STALE` when no servo tick happened since the previous read.
+  :data:`~teleimpedance.runtime.hal.flags.STALE` when no servo tick happened since the previous read. The
+  arrays of a reading are read-only (a STALE repeat shares them instead of copying).
 - An HD error drained in the servo loop zeroes the force in the host at once (latched) and makes the next
   ``read()`` put the device in ``error`` and raise the typed error (:func:`.binding.error_for`); no servo tick
   for ``stale_timeout_s`` or a dead host raises :class:`DeviceUnavailable` the same way. ``configure()`` from
@@ -19,6 +20,7 @@ What must hold:
 """
 from __future__ import annotations
 
+import math
 import mmap
 import os
 import subprocess
@@ -220,7 +222,8 @@ class TouchX(HapticStylus):
         if got is None:
             self.count_fault("torn_state_read", f"{self._name()}: state slot changed during every read attempt")
             return self._stale_copy()
-        (tick, stamp, buttons, _host_flags, *values) = got[1]
+        (tick, stamp, buttons, _host_flags, px, py, pz, vx, vy, vz,
+         m0, m1, m2, _m3, m4, m5, m6, _m7, m8, m9, m10, *_rest) = got[1]
         if tick == self._last_tick:
             if now - self._last_change_ns > int(self.settings.stale_timeout_s * 1e9):
                 code = None if self._proc is None else self._proc.poll()
@@ -232,22 +235,19 @@ class TouchX(HapticStylus):
             return self._stale_copy()
         self._last_tick = tick
         self._last_change_ns = now
-        raw = np.array(values, dtype=np.float64)
-        flags = 0
-        if not np.isfinite(raw).all():
+        # Plain floats and three small np.array calls: about half the cost of numpy slicing on 22 values.
+        if not math.isfinite(px + py + pz + vx + vy + vz + m0 + m1 + m2 + m4 + m5 + m6 + m8 + m9 + m10):
             if self._last_state is None:
                 self._raise(DeviceUnavailable(f"{self._name()}: first pose from the device is not finite"))
             self.count_fault("nonfinite_pose", f"{self._name()}: non-finite pose from the device")
             return self._stale_copy(F.NONFINITE)
-        m = raw[6:22].reshape(4, 4)  # row i = column i of the column-major 4 × 4 transform
-        state = StylusState(
-            position=raw[0:3] * 1e-3,
-            rotation=np.ascontiguousarray(m[:3, :3].T),
-            buttons=int(buttons),
-            stamp_ns=int(stamp),
-            velocity=raw[3:6] * 1e-3,
-            flags=flags,
-        )
+        position = np.array((px * 1e-3, py * 1e-3, pz * 1e-3))
+        velocity = np.array((vx * 1e-3, vy * 1e-3, vz * 1e-3))
+        # Column-major 4 × 4: element (row r, column c) is m[4c + r].
+        rotation = np.array(((m0, m4, m8), (m1, m5, m9), (m2, m6, m10)))
+        for a in (position, velocity, rotation):
+            a.flags.writeable = False  # shared by the STALE repeats of this reading
+        state = StylusState(position, rotation, buttons, stamp, velocity, 0)
         self._last_state = state
         return state
 
@@ -255,8 +255,8 @@ class TouchX(HapticStylus):
         last = self._last_state
         if last is None:
             self._raise(DeviceUnavailable(f"{self._name()}: no state from the device host yet"))
-        return StylusState(last.position.copy(), last.rotation.copy(), last.buttons, last.stamp_ns,
-                           None if last.velocity is None else last.velocity.copy(), last.flags | F.STALE | extra)
+        return StylusState(last.position, last.rotation, last.buttons, last.stamp_ns, last.velocity,
+                           last.flags | F.STALE | extra)
 
     def _send(self, force: np.ndarray) -> None:
         layout = self._layout

@@ -65,6 +65,7 @@ HISTOGRAM_BINS, HISTOGRAM_BIN_NS = 100, 10_000
 
 #: tick u64, stamp_ns i64, buttons i32, host flags u32, position mm (3 f64), velocity mm/s (3), transform (16)
 STATE = struct.Struct("<QqiI3d3d16d")
+STATE_HEAD = struct.Struct("<QqiI")  # the integer fields; the 22 doubles follow at STATE_HEAD.size
 #: bit 0 of the state's host flags: forces are latched to zero after an HD error
 FLAG_FORCE_LATCHED = 1
 #: stamp_ns i64 (CLOCK_MONOTONIC of the write), force N (3 f64)
@@ -105,19 +106,29 @@ class SeqSlot:
 
     def read(self, tries: int = 64) -> tuple[int, tuple] | None:
         """``(seq, values)`` of a consistent copy, ``(0, ())`` if never written, ``None`` if every try was torn."""
+        got = self.read_bytes(tries)
+        if got is None:
+            return None
+        if not got[0]:
+            return 0, ()
+        return got[0], self.payload.unpack_from(got[1])
+
+    def read_bytes(self, tries: int = 64) -> tuple[int, bytes] | None:
+        """Like :meth:`read` but the payload's raw bytes (for ``numpy.frombuffer`` without unpacking)."""
         buf, off, p0, p1 = self.buf, self.off, self.p0, self.p1
+        n = p1 - p0
         for _ in range(tries):
             s1 = _U64.unpack_from(buf, off)[0]
             if s1 == 0:
-                return 0, ()
+                return 0, b""
             if s1 & 1:
                 continue
             raw = bytes(buf[p0 : p1 + 4])
             if _U64.unpack_from(buf, off)[0] != s1:
                 continue
-            if zlib.crc32(raw[:-4]) != _U32.unpack_from(raw, len(raw) - 4)[0]:
+            if zlib.crc32(raw[:n]) != _U32.unpack_from(raw, n)[0]:
                 continue
-            return s1, self.payload.unpack_from(raw)
+            return s1, raw
         return None
 
 
