@@ -78,10 +78,10 @@ class Arm(Device):
         return sent
 
     def clip(self, cmd: ArmCommand) -> ArmCommand:
-        pos = np.clip(arrays.vector(cmd.position, 3, "position"), *self.workspace)
+        pos = arrays.clamp(arrays.vector(cmd.position, 3, "position"), *self.workspace)
         rot = None if cmd.rotation is None else arrays.finite_array(cmd.rotation, (3, 3), "rotation")
         k = self.safe_stiffness if cmd.stiffness is None else arrays.vector(cmd.stiffness, 6, "stiffness")
-        k = np.clip(k, 0.0, self.max_stiffness)
+        k = arrays.clamp(k, 0.0, self.max_stiffness)
         d = None if cmd.damping is None else np.clip(arrays.vector(cmd.damping, 6, "damping"), 0.0, np.inf)
         return ArmCommand(pos, rot, k, d)
 

@@ -95,7 +95,7 @@ class DataGlove(Device):
         return sent
 
     def clip(self, cmd: GloveCommand) -> GloveCommand:
-        ffb = np.clip(arrays.vector(cmd.force_feedback, 5, "force_feedback"), 0.0, 1.0)
+        ffb = arrays.clamp(arrays.vector(cmd.force_feedback, 5, "force_feedback"), 0.0, 1.0)
         vib: dict[str, Vibration] = {}
         for location, v in cmd.vibration.items():
             amp = float(v.amplitude)

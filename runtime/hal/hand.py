@@ -86,6 +86,8 @@ class DexterousHand(Device):
         self.max_speed = np.broadcast_to(np.asarray(max_speed, dtype=np.float64), (N_HAND_JOINTS,)).copy()
         lo, hi = force_range if force_range is not None else (0.0, float(self.max_force.max()) * 2.0)
         self.force_range = (float(lo), float(hi))
+        self._force_lo = np.full(N_HAND_JOINTS, self.force_range[0])
+        self._force_hi = np.full(N_HAND_JOINTS, self.force_range[1])
         unknown = set(capabilities) - HAND_CAPABILITIES
         if unknown:
             raise ValueError(f"unknown hand capabilities {sorted(unknown)}; known: {sorted(HAND_CAPABILITIES)}")
@@ -106,8 +108,8 @@ class DexterousHand(Device):
         raw = self._read_raw()
         last = self._last_valid
         pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self.limits.lower, self.limits.upper)
-        vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, -np.inf, np.inf)
-        frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self.force_range[0], self.force_range[1])
+        vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None, None)
+        frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_lo, self._force_hi)
         flags = raw.flags | f1 | f2 | f3
         if f1 | f2 | f3:
             self.count_fault("reading_repaired", f"{self._name()}: reading repaired (flags {f1 | f2 | f3})")
@@ -134,20 +136,20 @@ class DexterousHand(Device):
 
     def clip(self, cmd: HandCommand) -> HandCommand:
         """The command this hand would send for ``cmd``; raises :class:`arrays.BadValue` if malformed."""
-        pos = np.clip(arrays.vector(cmd.positions, 6, "positions"), self.limits.lower, self.limits.upper)
+        pos = arrays.clamp(arrays.vector(cmd.positions, 6, "positions"), self.limits.lower, self.limits.upper)
         forces = None
         if cmd.max_forces is not None:
-            forces = np.clip(arrays.vector(cmd.max_forces, 6, "max_forces"), 0.0, self.max_force)
+            forces = arrays.clamp(arrays.vector(cmd.max_forces, 6, "max_forces"), 0.0, self.max_force)
         torques = None
         if cmd.torques is not None:
             raw = arrays.vector(cmd.torques, 6, "torques")
             if "torque" in self.capabilities:
-                torques = np.clip(raw, -self.max_torque, self.max_torque)
+                torques = arrays.clamp(raw, -self.max_torque, self.max_torque)
             else:
                 self.count_fault("torque_unsupported", f"{self._name()}: torque mode not supported; torques dropped")
         speeds = None
         if cmd.speeds is not None:
-            speeds = np.clip(arrays.vector(cmd.speeds, 6, "speeds"), 0.0, self.max_speed)
+            speeds = arrays.clamp(arrays.vector(cmd.speeds, 6, "speeds"), 0.0, self.max_speed)
         return HandCommand(pos, forces, torques, speeds)
 
     # ------------------------------------------------------------ safe state
