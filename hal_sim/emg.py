@@ -130,18 +130,33 @@ class EmgSignal:
         self.index = 0  # samples handed out so far
 
     def _refill(self, need: int) -> None:
+        """Generate whole chunks of finished samples (amplitude, crosstalk, quantisation) ahead of time.
+
+        Profiles are pure functions of time, so computing ahead is exact, and fixed chunks keep the signal
+        independent of the read pattern.
+        """
         parts = [self._buffer]
         have = len(self._buffer)
         while have < need:
             white = self._rng.standard_normal((_CHUNK * self._decimate, CHANNELS))
-            shaped = self.fir.process(white)
-            parts.append(shaped[:: self._decimate] * self._gain)
+            sources = self.fir.process(white)[:: self._decimate] * self._gain
+            t = (self.index + have + np.arange(_CHUNK)) / self.variant.rate_hz
+            out = (self.rms(t) * sources) @ self._mix_t
+            if self.variant.quantise:
+                lo, hi = self.variant.sample_range
+                out = np.clip(np.rint(out), lo, hi)
+            parts.append(out)
             have += _CHUNK
         self._buffer = np.concatenate(parts)
 
     def skip(self, n: int) -> None:
         """Advance profile time by ``n`` samples without producing them (a sim that fell far behind)."""
-        self.index += int(n)
+        n = int(n)
+        dropped = min(n, len(self._buffer))
+        self._buffer = self._buffer[dropped:]
+        self.index += n
+        if dropped < n:
+            self._buffer = np.zeros((0, CHANNELS))  # resume with fresh chunks at the new time
 
     def rms(self, t_s) -> np.ndarray:
         """Per-channel RMS the model targets at times ``t_s`` (before crosstalk mixing): ``(n, 8)``."""
@@ -155,13 +170,8 @@ class EmgSignal:
             return np.zeros((0, CHANNELS))
         if len(self._buffer) < n:
             self._refill(n)
-        sources, self._buffer = self._buffer[:n], self._buffer[n:]
-        t = (self.index + np.arange(n)) / self.variant.rate_hz
+        out, self._buffer = self._buffer[:n], self._buffer[n:]
         self.index += n
-        out = (self.rms(t) * sources) @ self._mix_t
-        if self.variant.quantise:
-            lo, hi = self.variant.sample_range
-            out = np.clip(np.rint(out), lo, hi)
         return out
 
 

@@ -97,17 +97,17 @@ def test_force_estimate_tracks_activation(fitted):
     sensor.configure()
     task = FukudaEmgTask(sensor, fitted)
     forces, stamps = [], []
-    for _ in range(14_000):
-        task.step(clock.now_ns(), 0.001)
+    for _ in range(14 * 200):  # the task reads every 5 ms: 5 samples per step through the per-sample path
+        task.step(clock.now_ns(), 0.005)
         forces.append(task.force)
         stamps.append(clock.now_ns())
-        clock.advance(1_000_000)
+        clock.advance(5_000_000)
     truth = sensor.profile.overall(sensor.profile_time_s(np.array(stamps)))
     forces = np.array(forces)
     assert np.corrcoef(forces, truth)[0, 1] >= 0.9
-    lag = 230  # the 1 Hz 2nd-order low-pass delays by about sqrt(2)/(2 pi fc) = 0.23 s
+    lag = 46  # steps of 5 ms: the 1 Hz 2nd-order low-pass delays by about sqrt(2)/(2 pi fc) = 0.23 s
     assert np.corrcoef(forces[lag:], truth[:-lag])[0, 1] >= 0.97
-    assert task.stats.samples == 14_000
+    assert task.stats.samples == (14 * 200 - 1) * 5 + 1  # samples at 0 .. 13.995 s, the last read's time
     assert np.isclose(sum(task.features), 1.0) and min(task.features) >= 0.0
 
 

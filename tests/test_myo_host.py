@@ -238,3 +238,36 @@ def test_host_state_values_are_stable():
     assert [s.value for s in HostState] == [0, 1, 2, 3, 4, 5, 6]
     assert [s.name for s in HostState] == ["STARTING", "SCANNING", "CONNECTING", "STREAMING", "RECONNECTING",
                                            "STOPPED", "FAILED"]
+
+
+def test_a_bad_client_factory_fails_configure_with_the_cause():
+    sensor = create("emg", "myo", client="teleimpedance.no_such_module:factory", connect_timeout_s=10.0)
+    with pytest.raises(DeviceUnavailable, match="ModuleNotFoundError"):
+        sensor.configure()
+    assert sensor.state == "error"
+    sensor.finalize()
+
+
+def _gone(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return any(line.startswith("State:") and "Z" in line.split()[1] for line in fh)
+    except FileNotFoundError:
+        return True
+
+
+def test_the_host_exits_by_itself_when_the_control_process_dies():
+    code = textwrap.dedent(f"""
+        import os
+        from teleimpedance.runtime.hal import create
+        s = create("emg", "myo", client={FAKE!r})
+        s.configure()
+        print(s._process.pid, flush=True)
+        os._exit(0)  # no finalize: the control process vanishes
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    host_pid = int(out.stdout.strip())
+    deadline = time.monotonic() + 5.0
+    while not _gone(host_pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _gone(host_pid), "the orphaned device host kept running"
