@@ -7,5 +7,6 @@ MODULES: tuple[str, ...] = (
     "teleimpedance.runtime.commands.config_cmd",
     "teleimpedance.runtime.commands.devices",
     "teleimpedance.runtime.commands.demo",
+    "teleimpedance.runtime.commands.experiment",
     "teleimpedance.runtime.commands.calibrate",
 )

@@ -1,0 +1,262 @@
+"""Simulated follower arm (``driver = "sim"``, ``Arm`` contract): MuJoCo 6-DOF arm under Cartesian impedance.
+
+The model is ``hal_sim/models/arm6.xml`` (6 torque-driven joints, a point end effector "ee" at the tip of a
+tool, a table whose top is the plane z = 0). Every physics step the device runs the impedance law of
+:mod:`teleimpedance.tasks.cartesian_impedance` on the newest target, the way a torque-controlled arm's own
+controller does: ``tau = J^T (K (x_d - x) - D xdot) + bias`` with ``bias`` = MuJoCo's gravity and Coriolis
+forces, saturated at the joint torque limits with the direction kept.
+
+What must hold:
+- Time: physics advances lazily to the injected clock's ``now`` on every ``read()``/``write()``/``sync()``,
+  one 1 ms step at a time (``t0`` = time of ``configure()``). On a :class:`VirtualClock` that is exact lockstep
+  (a 1 kHz loop reads once per tick, so the world advances one step per tick); on the real clock it is real
+  time without threads, and a gap longer than ``max_catch_up_s`` is skipped and counted
+  (``faults["sim_fell_behind"]``) instead of being simulated in one burst.
+- A command written at time t takes effect from t on (physics first catches up with the old target).
+- ``read()``: pose of the site "ee" (position m, rotation = the tool frame, x along the tool), twist ``J qdot``
+  (m/s, rad/s), and the measured external wrench at the end effector: the force and moment the environment
+  (table contact and any applied push) exerts on the tool body, moved to the "ee" point, i.e. what an ideal
+  wrist force/torque sensor reads after tool-gravity compensation. A downward press on the table reads +z.
+- While inactive (after ``configure()`` or ``deactivate()``) the arm holds its last target, at first the home
+  pose, at ``safe_stiffness``: it never drops under gravity.
+- ``damping`` is capped at ``max_damping`` (explicit damping above it would be unstable at 1 kHz); ``None``
+  means the HAL default ``2 sqrt(K)``. ``clip()`` returns the cap, so ``write`` still returns what was sent.
+- A diverging simulation (MuJoCo's bad-acceleration warning) fails the device (error state, counted);
+  ``configure()`` restarts it at home.
+- :meth:`set_push` applies a known external force (N, base frame) at the end effector until changed.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from teleimpedance.runtime.hal import Arm, ArmCommand, ArmState, DeviceFault
+from teleimpedance.tasks.cartesian_impedance import CartesianImpedance, default_damping
+
+MODEL_PATH = Path(__file__).resolve().parent / "models" / "arm6.xml"
+
+#: Target box for the end effector (m, base frame): over the table, 5 cm below its top so a target can press in.
+WORKSPACE = ((0.20, -0.35, -0.05), (0.70, 0.35, 0.45))
+#: N/m for x, y, z, then N*m/rad about x, y, z.
+MAX_STIFFNESS = (3000.0, 3000.0, 3000.0, 100.0, 100.0, 100.0)
+SAFE_STIFFNESS = (300.0, 300.0, 300.0, 10.0, 10.0, 10.0)
+#: N*s/m and N*m*s/rad: explicit damping at 1 kHz is stable below this at max stiffness (measured: translation
+#: goes unstable between 2000 and 3000 N*s/m, rotation between 40 and 80 N*m*s/rad).
+MAX_DAMPING = (300.0, 300.0, 300.0, 20.0, 20.0, 20.0)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """3-vector cross product (np.cross costs ~25 us per call in its axis handling; this is ~2 us)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _now_fn(clock: Any) -> Callable[[], int]:
+    if clock is None:
+        return time.monotonic_ns
+    if hasattr(clock, "now_ns"):
+        return clock.now_ns
+    if callable(clock):
+        return clock
+    raise TypeError("clock must be None, an object with now_ns(), or a callable returning nanoseconds")
+
+
+class SimArm(Arm):
+    """MuJoCo arm with a Cartesian impedance controller at the physics rate (1 kHz)."""
+
+    class Settings(BaseModel):
+        model_config = ConfigDict(arbitrary_types_allowed=True, extra="forbid")
+        clock: Any = None  # VirtualClock / RealClock / callable -> ns; None = CLOCK_MONOTONIC (real time)
+        model_path: str | None = None  # MJCF file; default hal_sim/models/arm6.xml
+        table: bool = True  # False: the table does not collide (free-space experiments)
+        workspace: tuple[tuple[float, float, float], tuple[float, float, float]] = WORKSPACE
+        max_stiffness: tuple[float, ...] = MAX_STIFFNESS
+        safe_stiffness: tuple[float, ...] = SAFE_STIFFNESS
+        max_damping: tuple[float, ...] = MAX_DAMPING
+        torque_limits: tuple[float, ...] | None = None  # N*m per joint; default = the model's ctrlrange
+        max_catch_up_s: float = 0.5  # real clocks only: a longer gap is skipped and counted
+        strict: bool = False
+
+    def __init__(self, clock: Any = None, model_path: str | None = None, table: bool = True,
+                 workspace=WORKSPACE, max_stiffness: Sequence[float] = MAX_STIFFNESS,
+                 safe_stiffness: Sequence[float] = SAFE_STIFFNESS, max_damping: Sequence[float] = MAX_DAMPING,
+                 torque_limits: Sequence[float] | None = None, max_catch_up_s: float = 0.5,
+                 strict: bool = False) -> None:
+        super().__init__(workspace=(np.asarray(workspace[0], float), np.asarray(workspace[1], float)),
+                         max_stiffness=np.asarray(max_stiffness, float),
+                         safe_stiffness=np.asarray(safe_stiffness, float), strict=strict)
+        self.max_damping = np.asarray(max_damping, float).reshape(6)
+        self.clock = clock
+        self._now = _now_fn(clock)
+        self._virtual = bool(getattr(clock, "virtual", False))
+        self.model_path = Path(model_path) if model_path else MODEL_PATH
+        self.table = table
+        self.max_catch_up_s = float(max_catch_up_s)
+        self._torque_limits = None if torque_limits is None else np.asarray(torque_limits, float)
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self.controller: CartesianImpedance | None = None
+        self.push = np.zeros(3)
+        self._pushing = False
+        self.steps = 0  # physics steps since configure()
+        self._diverged = False
+        self.last_scale = 1.0  # newest saturation factor (1 = not saturated)
+        self.last_torques = np.zeros(6)
+        self._target_pos = np.zeros(3)
+        self._target_rot = np.eye(3)
+        self._k = self.safe_stiffness.copy()
+        self._d = default_damping(self._k)
+
+    # ---------------------------------------------------------------- lifecycle
+    def _on_configure(self) -> None:
+        if not self.model_path.exists():
+            raise DeviceFault(f"arm/sim: model {self.model_path} not found; pass model_path= an MJCF file")
+        m = mujoco.MjModel.from_xml_path(str(self.model_path))
+        if m.nu != m.nv:
+            raise DeviceFault(f"arm/sim: {self.model_path.name} needs one torque motor per joint ({m.nu} != {m.nv})")
+        self.model, self.data = m, mujoco.MjData(m)
+        self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self._tool = int(m.site_bodyid[self._site])
+        if not self.table:  # the tip/table pair is the model's only contact
+            m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        ctrl_limit = np.abs(m.actuator_ctrlrange).max(axis=1)
+        limits = ctrl_limit if self._torque_limits is None else np.minimum(self._torque_limits, ctrl_limit)
+        self.controller = CartesianImpedance(limits)
+        self.dt_ns = round(m.opt.timestep * 1e9)
+        self._jacp = np.zeros((3, m.nv))
+        self._jacr = np.zeros((3, m.nv))
+        self._jac = np.zeros((6, m.nv))
+        mujoco.mj_resetDataKeyframe(m, self.data, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
+        mujoco.mj_forward(m, self.data)
+        self._target_pos = self.data.site_xpos[self._site].copy()
+        self._target_rot = self.data.site_xmat[self._site].reshape(3, 3).copy()
+        self._k = self.safe_stiffness.copy()
+        self._d = np.minimum(default_damping(self._k), self.max_damping)
+        self.push = np.zeros(3)
+        self._pushing = False
+        self.steps = 0
+        self._diverged = False
+        w = mujoco.mjtWarning
+        self._warnings = [self.data.warning[int(k)] for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC)]
+        self._warned = 0
+        self.t0_ns = int(self._now())
+
+    def _on_finalize(self) -> None:
+        self.model = self.data = None
+
+    # ---------------------------------------------------------------- contract
+    def clip(self, cmd: ArmCommand) -> ArmCommand:
+        sent = super().clip(cmd)
+        if sent.damping is None:
+            return sent
+        return ArmCommand(sent.position, sent.rotation, sent.stiffness, np.minimum(sent.damping, self.max_damping))
+
+    def _send(self, cmd: ArmCommand) -> None:
+        self.sync()
+        self._target_pos = cmd.position.copy()
+        if cmd.rotation is not None:
+            self._target_rot = cmd.rotation.copy()
+        self._k = cmd.stiffness.copy()
+        d = default_damping(self._k) if cmd.damping is None else cmd.damping
+        self._d = np.minimum(d, self.max_damping)
+
+    def _read_raw(self) -> ArmState:
+        self.sync()
+        m, d = self.model, self.data
+        self._apply_push()
+        mujoco.mj_forward(m, d)
+        mujoco.mj_rnePostConstraint(m, d)  # fills cfrc_ext (contacts + applied forces per body)
+        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._site)
+        twist = np.concatenate([self._jacp @ d.qvel, self._jacr @ d.qvel])
+        return ArmState(d.site_xpos[self._site].copy(), d.site_xmat[self._site].reshape(3, 3).copy(), twist,
+                        self._external_wrench(), self.t0_ns + self.steps * self.dt_ns)
+
+    # ---------------------------------------------------------------- simulation
+    @property
+    def sim_time_s(self) -> float:
+        return self.steps * self.dt_ns / 1e9
+
+    @property
+    def target(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The impedance target in force now: ``(position, rotation, stiffness, damping)``."""
+        return self._target_pos.copy(), self._target_rot.copy(), self._k.copy(), self._d.copy()
+
+    def set_push(self, force) -> None:
+        """Apply ``force`` (N, base frame) at the end effector from now on; zeros remove it."""
+        f = np.asarray(force, dtype=float).reshape(3)
+        if not np.isfinite(f).all():
+            raise ValueError(f"push force must be finite, got {f.tolist()}")
+        self.sync()
+        self.push = f
+        self._pushing = bool(f.any())
+        if not self._pushing:
+            self.data.xfrc_applied[self._tool] = 0.0
+
+    def sync(self) -> int:
+        """Advance physics to the clock's ``now``; returns the number of steps taken. Usable as a scheduler hook."""
+        if self.data is None or self._diverged:
+            return 0
+        due = (int(self._now()) - self.t0_ns) // self.dt_ns
+        n = due - self.steps
+        if n <= 0:
+            return 0
+        limit = int(self.max_catch_up_s * 1e9) // self.dt_ns
+        if not self._virtual and n > limit:
+            skipped = n - limit
+            self.t0_ns += skipped * self.dt_ns  # the sim lags the clock from now on; it never jumps physics
+            self.count_fault("sim_fell_behind", f"{self._name()}: {n} steps late, skipped {skipped}")
+            n = limit
+        for _ in range(n):
+            self._step()
+        return n
+
+    def _apply_push(self) -> None:
+        d = self.data
+        if not self._pushing:
+            return
+        lever = d.site_xpos[self._site] - d.xipos[self._tool]
+        d.xfrc_applied[self._tool, :3] = self.push
+        d.xfrc_applied[self._tool, 3:] = _cross(lever, self.push)  # the force acts at "ee", not the COM
+
+    def _step(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_step1(m, d)  # positions, velocities, bias forces at the start of the step
+        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._site)
+        self._jac[:3], self._jac[3:] = self._jacp, self._jacr
+        out = self.controller.torques(self._jac, d.site_xpos[self._site], d.site_xmat[self._site].reshape(3, 3),
+                                      self._jac @ d.qvel, d.qfrc_bias, self._target_pos, self._target_rot,
+                                      self._k, self._d)
+        d.ctrl[:] = out.torques
+        self.last_torques = out.torques
+        self.last_scale = out.scale
+        self._apply_push()
+        mujoco.mj_step2(m, d)
+        self.steps += 1
+        w = self._warnings
+        if w[0].number + w[1].number + w[2].number != self._warned:  # MuJoCo reset a blown-up state
+            self._diverged = True  # stop stepping: the safe action below must not re-enter sync()
+            self.fail(f"{self._name()}: simulation diverged at t = {self.sim_time_s:.3f} s "
+                      "(unstable gains?); configure() restarts it at home")
+            raise DeviceFault(self.error_reason)
+
+    def _external_wrench(self) -> np.ndarray:
+        """Environment wrench on the tool body at "ee": [force N, moment N*m], base frame (needs cfrc_ext)."""
+        d = self.data
+        c = d.cfrc_ext[self._tool]  # com-based: [moment about subtree_com of the root, force]
+        force = c[3:].copy()
+        ref = d.subtree_com[self.model.body_rootid[self._tool]]
+        moment = c[:3] + _cross(ref - d.site_xpos[self._site], force)
+        return np.concatenate([force, moment])
+
+    @property
+    def saturated_steps(self) -> int:
+        return 0 if self.controller is None else self.controller.saturated_steps
+
+    def _safe_action(self) -> None:
+        if self.data is None:
+            return
+        super()._safe_action()
