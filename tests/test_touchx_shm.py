@@ -64,3 +64,57 @@ def test_error_ring_keeps_the_newest_and_counts_the_lost():
     assert errors[0][1:] == (-4, 1004, 4, "e4")
     errors, count, lost = layout.read_errors(18)
     assert [e[0] for e in errors] == [0x212, 0x213] and lost == 0
+
+
+def test_concurrent_reader_never_sees_a_rewound_seq_or_error_count(tmp_path):
+    # struct.pack_into zero-fills its target before writing, so a word stored with it can read as 0 from
+    # another process (a "never written" slot, a rewound error count). The block stores such words with
+    # single native stores; hammer it from a second process and check what a reader sees.
+    import mmap
+    import subprocess
+    import sys
+    import time
+
+    path = tmp_path / "block"
+    path.write_bytes(bytes(shm.SIZE))
+    writer = f"""
+import mmap, time
+from teleimpedance.drivers.touchx import shm
+f = open({str(path)!r}, "r+b"); m = mmap.mmap(f.fileno(), shm.SIZE); layout = shm.Layout(m)
+values = (0, 0, 0, 0) + (1.0,) * 22
+layout.state.write(*values)
+end = time.monotonic() + 0.6
+n = 0
+while time.monotonic() < end:
+    n += 1
+    layout.state.write(n, *values[1:])
+    if n % 8 == 0:
+        layout.push_error(0x300, n, n, n, "x")
+layout.close()
+"""
+    proc = subprocess.Popen([sys.executable, "-c", writer])
+    with open(path, "r+b") as f:
+        block = mmap.mmap(f.fileno(), shm.SIZE)
+    layout = shm.Layout(block)
+    try:
+        deadline = time.monotonic() + 5
+        while layout.state.read() == (0, ()) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        zeros = rewinds = reads = 0
+        last_count = 0
+        end = time.monotonic() + 0.4
+        while time.monotonic() < end:
+            reads += 1
+            got = layout.state.read()
+            if got is not None and got[0] == 0:
+                zeros += 1
+            count = layout.error_count
+            if count < last_count:
+                rewinds += 1
+            last_count = count
+        assert proc.wait(timeout=10) == 0
+        assert reads > 1000 and last_count > 0
+        assert zeros == 0 and rewinds == 0
+    finally:
+        layout.close()
+        block.close()

@@ -43,13 +43,12 @@ def _shm_dir() -> str:
     return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else tempfile.gettempdir()
 
 
-def _shutdown(proc: subprocess.Popen | None, block: mmap.mmap | None, path: str | None) -> None:
+def _shutdown(proc: subprocess.Popen | None, block: mmap.mmap, layout: shm.Layout, path: str | None) -> None:
     """Stop a device host and free the shared memory (also run by the GC finalizer). Must not raise."""
-    if block is not None:
-        try:
-            shm.Layout(block).control = shm.STOP
-        except (ValueError, TypeError):
-            pass
+    try:
+        layout.control = shm.STOP
+    except ValueError:  # views already released
+        pass
     if proc is not None:
         for action in (None, proc.terminate, proc.kill):
             if action is not None:
@@ -59,11 +58,11 @@ def _shutdown(proc: subprocess.Popen | None, block: mmap.mmap | None, path: str 
                 break
             except subprocess.TimeoutExpired:
                 continue
-    if block is not None:
-        try:
-            block.close()
-        except BufferError:
-            pass
+    layout.close()
+    try:
+        block.close()
+    except BufferError:  # a caller still holds a view of the block; the mapping goes with it
+        pass
     if path is not None:
         try:
             os.unlink(path)
@@ -132,12 +131,12 @@ class TouchX(HapticStylus):
         try:
             self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
         finally:
-            self._finalizer = weakref.finalize(self, _shutdown, self._proc, block, path)
+            self._finalizer = weakref.finalize(self, _shutdown, self._proc, block, self._layout, path)
         self._wait_running()
         # Both processes have the block mapped now: drop the name so nothing can leak if both crash.
         os.unlink(path)
         self._finalizer.detach()
-        self._finalizer = weakref.finalize(self, _shutdown, self._proc, block, None)
+        self._finalizer = weakref.finalize(self, _shutdown, self._proc, block, self._layout, None)
         info = self._layout.info()
         self.info = info
         self.nominal_max_force = float(info["nominal_max_force"])

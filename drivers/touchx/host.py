@@ -258,6 +258,7 @@ def main(shm_path: str, library: str, device_name: str | None = None, scheduler_
             servo.publish_stats()
         if layout.status != shm.FAILED:
             layout.status = shm.STOPPED
+        layout.close()
         block.close()
 
 

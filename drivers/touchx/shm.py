@@ -35,11 +35,18 @@ if ``seq`` was even and unchanged and the CRC matches. On x86-64 (TSO) the seq t
 field is written by a separate C call in program order; the CRC additionally catches a torn copy on weakly
 ordered CPUs (aarch64), where pure Python cannot issue memory barriers. ``seq == 0`` means never written.
 
+Words another process reads while they change (``seq``, status, control, heartbeat, error count) are stored
+through native-format ``memoryview`` casts, i.e. one aligned store each: ``struct.pack_into`` must not be used
+for them, because it zero-fills its target before writing it (CPython's ``s_pack_internal`` memsets), so a
+concurrent reader could see 0 (a "never written" seq, a rewound error count). Payloads may use it: the odd seq
+and the CRC cover them. The layout is little-endian, which the native casts assume (checked at import).
+
 What must hold: a reader never returns a mix of two writes; a slot written n times has ``seq == 2 n``.
 """
 from __future__ import annotations
 
 import struct
+import sys
 import zlib
 
 MAGIC = b"TXH1"
@@ -49,9 +56,10 @@ SIZE = 4096
 STARTING, RUNNING, FAILED, STOPPED = 0, 1, 2, 3
 RUN, STOP = 0, 1
 
+if sys.byteorder != "little":  # pragma: no cover - every platform OpenHaptics supports is little-endian
+    raise ImportError("the Touch X shared-memory layout is little-endian; this CPU is big-endian")
+
 _U32 = struct.Struct("<I")
-_I64 = struct.Struct("<q")
-_U64 = struct.Struct("<Q")
 _F64 = struct.Struct("<d")
 _I32 = struct.Struct("<i")
 
@@ -85,24 +93,29 @@ assert OFF_MESSAGE + MESSAGE_LEN == SIZE
 
 
 class SeqSlot:
-    """A single-writer seqlock over ``payload`` (a :class:`struct.Struct`) at ``offset`` in ``buf``."""
+    """A single-writer seqlock over ``payload`` (a :class:`struct.Struct`) at ``offset`` in ``buf``.
 
-    __slots__ = ("buf", "off", "payload", "p0", "p1")
+    ``words`` is the block as a native ``"Q"`` memoryview (``seq`` is stored through it, see the module doc).
+    """
 
-    def __init__(self, buf, offset: int, payload: struct.Struct) -> None:
+    __slots__ = ("buf", "words", "index", "payload", "p0", "p1")
+
+    def __init__(self, buf, words: memoryview, offset: int, payload: struct.Struct) -> None:
+        assert offset % 8 == 0
         self.buf = buf
-        self.off = offset
+        self.words = words
+        self.index = offset // 8
         self.payload = payload
         self.p0 = offset + 8
         self.p1 = self.p0 + payload.size
 
     def write(self, *values) -> None:
-        buf, off, p0, p1 = self.buf, self.off, self.p0, self.p1
-        seq = _U64.unpack_from(buf, off)[0] | 1
-        _U64.pack_into(buf, off, seq)
+        buf, words, i, p0, p1 = self.buf, self.words, self.index, self.p0, self.p1
+        seq = words[i] | 1
+        words[i] = seq
         self.payload.pack_into(buf, p0, *values)
         _U32.pack_into(buf, p1, zlib.crc32(buf[p0:p1]))
-        _U64.pack_into(buf, off, seq + 1)
+        words[i] = seq + 1
 
     def read(self, tries: int = 64) -> tuple[int, tuple] | None:
         """``(seq, values)`` of a consistent copy, ``(0, ())`` if never written, ``None`` if every try was torn."""
@@ -114,17 +127,17 @@ class SeqSlot:
         return got[0], self.payload.unpack_from(got[1])
 
     def read_bytes(self, tries: int = 64) -> tuple[int, bytes] | None:
-        """Like :meth:`read` but the payload's raw bytes (for ``numpy.frombuffer`` without unpacking)."""
-        buf, off, p0, p1 = self.buf, self.off, self.p0, self.p1
+        """Like :meth:`read` but the payload's raw bytes (payload then CRC)."""
+        buf, words, i, p0, p1 = self.buf, self.words, self.index, self.p0, self.p1
         n = p1 - p0
         for _ in range(tries):
-            s1 = _U64.unpack_from(buf, off)[0]
+            s1 = words[i]
             if s1 == 0:
                 return 0, b""
             if s1 & 1:
                 continue
             raw = bytes(buf[p0 : p1 + 4])
-            if _U64.unpack_from(buf, off)[0] != s1:
+            if words[i] != s1:
                 continue
             if zlib.crc32(raw[:n]) != _U32.unpack_from(raw, n)[0]:
                 continue
@@ -137,65 +150,75 @@ def _text(raw: bytes) -> str:
 
 
 class Layout:
-    """Typed accessors over one block; both processes construct it over the same buffer."""
+    """Typed accessors over one block; both processes construct it over the same buffer.
+
+    Call :meth:`close` before closing the underlying mmap (the memoryview casts pin it).
+    """
 
     def __init__(self, buf) -> None:
         self.buf = buf
-        self.state = SeqSlot(buf, OFF_STATE, STATE)
-        self.command = SeqSlot(buf, OFF_COMMAND, COMMAND)
-        self.errors = [SeqSlot(buf, OFF_ERRORS + i * ERROR_STRIDE, ERROR) for i in range(ERROR_SLOTS)]
+        raw = memoryview(buf).cast("B")
+        self._views = (raw, raw.cast("I"), raw.cast("Q"), raw.cast("q"))
+        _, self._u32, self._u64, self._i64 = self._views
+        self.state = SeqSlot(buf, self._u64, OFF_STATE, STATE)
+        self.command = SeqSlot(buf, self._u64, OFF_COMMAND, COMMAND)
+        self.errors = [SeqSlot(buf, self._u64, OFF_ERRORS + i * ERROR_STRIDE, ERROR) for i in range(ERROR_SLOTS)]
+
+    def close(self) -> None:
+        for view in reversed(self._views):
+            view.release()
 
     # ------------------------------------------------------------------ header
     def initialise(self) -> None:
         self.buf[:SIZE] = bytes(SIZE)
         self.buf[0:4] = MAGIC
-        _U32.pack_into(self.buf, 4, VERSION)
+        self._u32[1] = VERSION
 
     def check(self) -> None:
-        if bytes(self.buf[0:4]) != MAGIC or _U32.unpack_from(self.buf, 4)[0] != VERSION:
+        if bytes(self.buf[0:4]) != MAGIC or self._u32[1] != VERSION:
             raise RuntimeError("touchx shared memory has the wrong magic or version")
 
     @property
     def status(self) -> int:
-        return _U32.unpack_from(self.buf, OFF_STATUS)[0]
+        return self._u32[OFF_STATUS // 4]
 
     @status.setter
     def status(self, value: int) -> None:
-        _U32.pack_into(self.buf, OFF_STATUS, value)
+        self._u32[OFF_STATUS // 4] = value
 
     @property
     def control(self) -> int:
-        return _U32.unpack_from(self.buf, OFF_CONTROL)[0]
+        return self._u32[OFF_CONTROL // 4]
 
     @control.setter
     def control(self, value: int) -> None:
-        _U32.pack_into(self.buf, OFF_CONTROL, value)
+        self._u32[OFF_CONTROL // 4] = value
 
     @property
     def heartbeat_ns(self) -> int:
-        return _I64.unpack_from(self.buf, OFF_HEARTBEAT)[0]
+        return self._i64[OFF_HEARTBEAT // 8]
 
     @heartbeat_ns.setter
     def heartbeat_ns(self, value: int) -> None:
-        _I64.pack_into(self.buf, OFF_HEARTBEAT, value)
+        self._i64[OFF_HEARTBEAT // 8] = value
 
     @property
     def host_pid(self) -> int:
-        return _U32.unpack_from(self.buf, OFF_PID)[0]
+        return self._u32[OFF_PID // 4]
 
     @host_pid.setter
     def host_pid(self, value: int) -> None:
-        _U32.pack_into(self.buf, OFF_PID, value)
+        self._u32[OFF_PID // 4] = value
 
     def fail(self, message: str, code: int = 0) -> None:
         raw = message.encode("utf-8")[: MESSAGE_LEN - 1]
         self.buf[OFF_MESSAGE : OFF_MESSAGE + MESSAGE_LEN] = raw.ljust(MESSAGE_LEN, b"\0")
-        _U32.pack_into(self.buf, OFF_FAIL_CODE, code)
+        self._u32[OFF_FAIL_CODE // 4] = code
         self.status = FAILED
 
     def failure(self) -> tuple[str, int]:
         raw = bytes(self.buf[OFF_MESSAGE : OFF_MESSAGE + MESSAGE_LEN])
-        return _text(raw), _U32.unpack_from(self.buf, OFF_FAIL_CODE)[0]
+        return _text(raw), self._u32[OFF_FAIL_CODE // 4]
 
     # ------------------------------------------------------------------ device info
     def write_info(self, max_force: float, rate_hz: int, input_dof: int, output_dof: int,
@@ -231,12 +254,12 @@ class Layout:
     # ------------------------------------------------------------------ errors
     @property
     def error_count(self) -> int:
-        return _U64.unpack_from(self.buf, OFF_ERROR_COUNT)[0]
+        return self._u64[OFF_ERROR_COUNT // 8]
 
     def push_error(self, code: int, internal: int, stamp_ns: int, tick: int, text: str) -> None:
         n = self.error_count
         self.errors[n % ERROR_SLOTS].write(code, internal, stamp_ns, tick, text.encode("utf-8")[:47])
-        _U64.pack_into(self.buf, OFF_ERROR_COUNT, n + 1)
+        self._u64[OFF_ERROR_COUNT // 8] = n + 1
 
     def read_errors(self, since: int) -> tuple[list[tuple[int, int, int, int, str]], int, int]:
         """Errors ``since..count-1`` as (code, internal, stamp_ns, tick, text), the new count, how many were lost."""
