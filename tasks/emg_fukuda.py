@@ -29,7 +29,7 @@ from .emg_luo import MODES, use_per_sample
 _EPS = 1e-12
 #: "auto" mode crossover: a vectorised block (one sosfilt call plus state conversion) costs about as much as
 #: this many per-sample steps (benchmarks/bench_emg.py).
-BLOCK_THRESHOLD = 64
+BLOCK_THRESHOLD = 32
 
 
 @dataclass(frozen=True)

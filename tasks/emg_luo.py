@@ -261,7 +261,7 @@ def calibrate(rest_samples, mvc_samples, params: LuoParams = LuoParams(), channe
 # ----------------------------------------------------------------------------------------------- task
 MODES = ("auto", "sample", "block")
 #: In "auto" mode, blocks with fewer rows than this run the per-sample path (see benchmarks/bench_emg.py).
-BLOCK_THRESHOLD = 24
+BLOCK_THRESHOLD = 16
 
 
 def use_per_sample(mode: str, n: int, threshold: int = BLOCK_THRESHOLD) -> bool:
