@@ -251,7 +251,8 @@ def main() -> int:
                 print(f"  {section:9s} {name:34s} {cols}")
     print(f"  ratio sosfilt per sample / SosFilter.step: {results['filter']['ratio_sosfilt_over_step']:.1f}x")
     acq = results["acquisition"]
-    print(f"acquisition over {acq['simulated_s']:g} s simulated (scheduler on a VirtualClock, {acq['wall_s']:.1f} s wall):")
+    print(f"acquisition over {acq['simulated_s']:g} s simulated "
+          f"(scheduler on a VirtualClock, {acq['wall_s']:.1f} s wall):")
     for key in ("amp", "myo"):
         a = acq[key]
         print(f"  {key} {a['rate_hz']} Hz: delivered {a['delivered']} of {a['expected']}, lost {a['lost']}, "

@@ -13,7 +13,8 @@ The model (what makes it physiologically plausible rather than a sine wave):
 - Variants: ``myo``: 200 Hz, int8 counts (rounded, clipped to -128..127, saturation flagged by the HAL base).
   The 1 kHz source is decimated by 5 *without* an anti-aliasing filter by default, so the 100-450 Hz content
   folds into 0-100 Hz the way it would at a 200 Hz ADC without a steep front-end filter (``anti_alias=True``
-  cascades a 90 Hz windowed-sinc low-pass before decimation instead). ``amplifier``: 1 kHz, continuous volts, ±5 mV range.
+  cascades a 90 Hz windowed-sinc low-pass before decimation instead). ``amplifier``: 1 kHz, continuous
+  volts, ±5 mV range.
 
 What must hold: deterministic for a seed, whatever the read pattern (sources are generated in fixed chunks);
 ``read()`` delivers exactly the samples whose time is <= the injected clock's ``now`` (sample ``k`` at

@@ -8,7 +8,8 @@ Reading of the paper's formulas (docs/emg.md gives the reasons):
 3. ``ū_raw(n) = Σ_{j=0}^{M-1} W_j ŭ(n-j)`` with ``Σ W_j = 1`` (default: triangular, newest heaviest,
    ``W_j ∝ M - j``); then ``ū = clip(ū_raw / u_scale, 0, 1)``, ``u_scale`` being the envelope at maximum
    voluntary contraction (calibration), so ū is MVC-normalised excitation as in the model eq. 4 comes from.
-4. ``ρ = (e^{βū} - 1) / (e^β - 1)``, ``-3 <= β <= 0``, computed with ``expm1``; ``β = 0`` (the limit) is ``ρ = ū``.
+4. ``ρ = (e^{βū} - 1) / (e^β - 1)``, ``-3 <= β <= 0``, computed with ``expm1``; ``β = 0`` (the limit) is
+   ``ρ = ū``.
 5. ``ā = (ā_max - ā_min)(ρ - ρ_min)/(ρ_max - ρ_min) + ā_min``, clipped to ``[ā_min, ā_max]``.
 
 :class:`LuoPipeline` runs 1-5 per sample (:meth:`push_sample`, O(K+M) float work, no numpy) or per block

@@ -145,7 +145,8 @@ def test_activation_profiles():
     assert np.allclose(v[3:], 1.0)
     grip = A.constant("grip", 0.5)(np.array([0.5]))[0]
     assert grip[0] > grip[1] > A.REST_TONE
-    assert np.allclose(A.steps([0.2, 0.6], 1.0, ramp_s=0.0)(np.array([0.5, 2.5])), A.steps([0.2, 0.6], 1.0, ramp_s=0.0)(np.array([0.5, 0.5])))
+    repeating = A.steps([0.2, 0.6], 1.0, ramp_s=0.0)  # repeat=True: t = 2.5 s is t = 0.5 s again
+    assert np.allclose(repeating(np.array([0.5, 2.5])), repeating(np.array([0.5, 0.5])))
     with pytest.raises(ValueError, match="patterns"):
         A.Segment(1.0, "flex")
     with pytest.raises(ValueError, match="profiles"):

@@ -117,7 +117,8 @@ class MyoSensor(EmgSensor):
             if time.monotonic() > deadline:
                 message = self._ring.status()["last_error"]
                 self._shutdown_host()
-                where = f"at address {self.settings.address}" if self.settings.address else "advertising the MYO control service"
+                address = self.settings.address
+                where = f"at address {address}" if address else "advertising the MYO control service"
                 raise DeviceUnavailable(
                     f"{self._name()}: no MYO {where} was streaming within {self.settings.connect_timeout_s:g} s"
                     f" (host state {state.name.lower()}{', last error: ' + message if message else ''}); "
