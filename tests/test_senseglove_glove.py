@@ -141,11 +141,11 @@ def test_rate_limit_holds_on_the_real_clock(lib, stub):
     g.activate()
     start = stub.record_count()
     t_end = time.monotonic() + 0.2
-    worst = 0.0
+    durations = []
     while time.monotonic() < t_end:
         t0 = time.perf_counter()
         g.write(cmd(0.3))
-        worst = max(worst, time.perf_counter() - t0)
+        durations.append(time.perf_counter() - t0)
     stamps = np.array([r.stamp_ns for r in stub.records(start, call="send")])
     g.finalize()  # its safe action is sent at once, outside the rate limit: not counted above
     gaps = np.diff(stamps)
@@ -155,7 +155,8 @@ def test_rate_limit_holds_on_the_real_clock(lib, stub):
     # virtual clock above. Here: the rate over the run and the typical gap.
     assert (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9) <= 200.0
     assert np.median(gaps) >= 4.9 * MS
-    assert worst < 0.005  # write() never waits for the rate window
+    # write() never waits for the rate window: waiting would put the typical call near 2.5 ms.
+    assert np.median(durations) < 0.001
 
 
 def test_pulses_survive_coalescing_and_stop_after_their_duration(glove, stub, clock):

@@ -46,9 +46,28 @@ class AngleMap:
         sign = np.where(delta != 0, np.sign(delta), overall)
         return cls(flat, sign, float(abduction_sign))
 
+    def __post_init__(self) -> None:
+        # The whole map is affine: HAL vector (flexion (5, 2) row-major, then abduction (5,)) = W @ angles + c.
+        # One small matmul instead of a dozen numpy calls (this runs at the poll rate on the control thread).
+        w = np.zeros((15, 45))
+        for f in range(5):
+            y = [f * 9 + j * 3 + 1 for j in range(3)]  # flexion (y) of joints 0, 1, 2 in the flat (45,) layout
+            w[2 * f, y[0]] = self.sign[f, 0]
+            w[2 * f + 1, y[1]] = self.sign[f, 1]
+            w[2 * f + 1, y[2]] = self.sign[f, 2]
+            w[10 + f, f * 9 + 2] = self.abduction_sign  # z of joint 0
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_c", -(w @ self.flat.reshape(45)))
+
+    def convert_flat(self, angles) -> np.ndarray:
+        """(15,): flexion (5 × proximal, distal, row-major) then abduction (5,), from (5, 3, 3) SDK angles."""
+        return self._w @ np.asarray(angles, dtype=np.float64).reshape(45) + self._c
+
     def convert(self, angles) -> tuple[np.ndarray, np.ndarray]:
-        a = np.asarray(angles, dtype=np.float64).reshape(5, 3, 3)
-        flex = self.sign * (a[:, :, 1] - self.flat[:, :, 1])
-        flexion = np.stack([flex[:, 0], flex[:, 1] + flex[:, 2]], axis=1)
-        abduction = self.abduction_sign * (a[:, 0, 2] - self.flat[:, 0, 2])
-        return flexion, abduction
+        v = self.convert_flat(angles)
+        return v[:10].reshape(5, 2), v[10:]
+
+
+#: :data:`FLEXION_LOWER` / :data:`FLEXION_UPPER` and the abduction limit in the (15,) layout of convert_flat.
+LOWER = np.concatenate([FLEXION_LOWER.reshape(10), np.full(5, -ABDUCTION_LIMIT)])
+UPPER = np.concatenate([FLEXION_UPPER.reshape(10), np.full(5, ABDUCTION_LIMIT)])

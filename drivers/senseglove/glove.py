@@ -35,7 +35,7 @@ from teleimpedance.runtime.hal import DataGlove, DeviceUnavailable, GloveCommand
 from teleimpedance.runtime.hal import flags as F
 
 from . import binding
-from .convert import ABDUCTION_LIMIT, FLEXION_LOWER, FLEXION_UPPER, AngleMap
+from .convert import LOWER, UPPER, AngleMap
 
 NOVA2_MOTORS: tuple[str, ...] = ("thumb_tip", "index_tip", "palm_index", "palm_pinky")
 NOVA2_VIBRATION_LOCATIONS: tuple[str, ...] = NOVA2_MOTORS + ("whole_hand",)
@@ -104,6 +104,7 @@ class SenseGlove(DataGlove):
         self._last_poll: int | None = None
         self._lost_since: int | None = None
         self._last: GloveState | None = None
+        self._last_raw = np.zeros(45)  # last finite SDK angles; the flat reference once configured
         self._fresh = False
 
     # ------------------------------------------------------------------ lifecycle
@@ -139,6 +140,7 @@ class SenseGlove(DataGlove):
             shim.reference_angles(self._right, binding.POSE_FIST),
             s.abduction_sign,
         )
+        self._last_raw = self._map.flat.reshape(45).copy()
         self.has_squeeze = shim.supports_squeeze(self._right)
         now = self._clock()
         self._send_safe(now)
@@ -184,25 +186,21 @@ class SenseGlove(DataGlove):
         return self._stale()
 
     def _convert(self, angles: np.ndarray, now: int) -> GloveState:
-        flexion, abduction = self._map.convert(angles)
-        flexion += 0.0  # no negative zeros in readings
-        abduction += 0.0
+        raw = np.array(angles, dtype=np.float64).reshape(45)
         flag = 0
-        last_f = self._last.flexion if self._last is not None else np.zeros((5, 2))
-        last_a = self._last.abduction if self._last is not None else np.zeros(5)
-        flexion, abduction = np.array(flexion), np.array(abduction)
-        bad_f, bad_a = ~np.isfinite(flexion), ~np.isfinite(abduction)
-        if bad_f.any() or bad_a.any():
-            flexion[bad_f], abduction[bad_a] = last_f[bad_f], last_a[bad_a]
+        if not np.isfinite(raw).all():
+            # Repaired at the SDK-angle level: the map mixes joints, so one NaN would spread to its finger.
+            bad = ~np.isfinite(raw)
+            raw[bad] = self._last_raw[bad]
             flag |= F.NONFINITE
             self.count_fault("nonfinite_angles", f"{self._name()}: non-finite hand angles from the SDK")
-        clipped_f = np.clip(flexion, FLEXION_LOWER, FLEXION_UPPER)
-        clipped_a = np.clip(abduction, -ABDUCTION_LIMIT, ABDUCTION_LIMIT)
-        if not (np.array_equal(clipped_f, flexion) and np.array_equal(clipped_a, abduction)):
+        self._last_raw = raw
+        v = self._map.convert_flat(raw) + 0.0  # + 0.0: no negative zeros in readings
+        if ((v < LOWER) | (v > UPPER)).any():
+            np.clip(v, LOWER, UPPER, out=v)
             flag |= F.CLAMPED
-        clipped_f.flags.writeable = False  # shared by the STALE repeats of this reading
-        clipped_a.flags.writeable = False
-        self._last = GloveState(clipped_f, clipped_a, now, flag)
+        v.flags.writeable = False  # shared by the STALE repeats of this reading
+        self._last = GloveState(v[:10].reshape(5, 2), v[10:], now, flag)
         self._fresh = True
         return self._last
 
