@@ -9,4 +9,8 @@ MODULES: tuple[str, ...] = (
     "teleimpedance.runtime.commands.demo",
     "teleimpedance.runtime.commands.experiment",
     "teleimpedance.runtime.commands.calibrate",
+    "teleimpedance.runtime.commands.follower",
+    "teleimpedance.runtime.commands.master",
+    "teleimpedance.runtime.commands.latency",
+    "teleimpedance.runtime.commands.record",
 )

@@ -7,6 +7,7 @@ reference (docs/config.md) lists it; the command timeout is ``command_timeout_pe
 """
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field
@@ -53,3 +54,8 @@ class MasterConfig(EndpointConfig):
     glove_closed_rad: list[float] = Field(
         default_factory=lambda: [2.8, 2.8, 2.8, 2.8, 1.0, 0.8],
         description="Glove flexion per hand DOF that means fully closed, rad.")
+    hand_lower_rad: list[float] = Field(
+        default_factory=lambda: [0.0] * 6, description="Follower hand joint angles for fully open, rad.")
+    hand_upper_rad: list[float] = Field(
+        default_factory=lambda: [round(math.radians(d), 4) for d in (157.7, 157.7, 157.7, 157.7, 66.6, 75.0)],
+        description="Follower hand joint angles for fully closed, rad (Inspire RH56 ranges).")

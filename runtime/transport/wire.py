@@ -196,10 +196,10 @@ LAYOUTS: dict[int, Layout] = {
             Field("ticks", "Q", 1, "", "loop ticks so far"),
             Field("overruns", "I", 1, "", "loop overruns"),
             Field("bad_payloads", "I", 1, "", "payloads dropped on every subscribed key"),
-            Field("period_p50", "f", 1, "µs", "tick period median"),
-            Field("period_p99", "f", 1, "µs", "tick period 99th percentile"),
-            Field("period_max", "f", 1, "µs", "tick period maximum"),
-            Field("exec_p99", "f", 1, "µs", "tick execution time 99th percentile"),
+            Field("period_p50", "f", 1, "µs", "tick period median (recent window)"),
+            Field("period_p99", "f", 1, "µs", "tick period 99th percentile (recent window)"),
+            Field("period_max", "f", 1, "µs", "tick period maximum since start"),
+            Field("work_p99", "f", 1, "µs", "control work per tick (link + hand or glove task), 99th percentile"),
             Field("rtt_p50", "f", 1, "µs", "ping round trip median (NaN without samples)"),
             Field("rtt_p99", "f", 1, "µs", "ping round trip 99th percentile"),
             Field("offset_ns", "q", 1, "ns", "peer clock minus own clock, from the minimum-RTT ping"),
@@ -389,7 +389,7 @@ class StatusMsg:
     period_p50: float = math.nan
     period_p99: float = math.nan
     period_max: float = math.nan
-    exec_p99: float = math.nan
+    work_p99: float = math.nan
     rtt_p50: float = math.nan
     rtt_p99: float = math.nan
     offset_ns: int = 0
@@ -400,12 +400,12 @@ class StatusMsg:
         u32 = 0xFFFFFFFF
         return (int(self.role), int(self.mode), int(bool(self.peer_present)), 0, float(self.rate_hz), self.ticks,
                 self.overruns & u32, self.bad_payloads & u32, self.period_p50, self.period_p99, self.period_max,
-                self.exec_p99, self.rtt_p50, self.rtt_p99, int(self.offset_ns), self.age_p50, self.age_p99)
+                self.work_p99, self.rtt_p50, self.rtt_p99, int(self.offset_ns), self.age_p50, self.age_p99)
 
     @classmethod
     def from_values(cls, v: tuple) -> "StatusMsg":
         return cls(role=v[0], mode=v[1], peer_present=bool(v[2]), rate_hz=v[4], ticks=v[5], overruns=v[6],
-                   bad_payloads=v[7], period_p50=v[8], period_p99=v[9], period_max=v[10], exec_p99=v[11],
+                   bad_payloads=v[7], period_p50=v[8], period_p99=v[9], period_max=v[10], work_p99=v[11],
                    rtt_p50=v[12], rtt_p99=v[13], offset_ns=v[14], age_p50=v[15], age_p99=v[16])
 
 

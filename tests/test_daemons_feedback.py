@@ -1,0 +1,214 @@
+"""The daemons in-process against a hand-made peer on loopback: contact onset → vibration event with its onset
+time, force feedback levels, a hand that fails, and the master turning feedback into glove commands."""
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+
+from teleimpedance.hal_sim.memory import MemoryGlove, MemoryHand
+from teleimpedance.runtime.clock import RealClock
+from teleimpedance.runtime.config import parse_rig
+from teleimpedance.runtime.daemons.follower import FollowerDaemon
+from teleimpedance.runtime.daemons.master import MasterDaemon
+from teleimpedance.runtime.scheduler import Scheduler
+from teleimpedance.runtime.transport import wire
+from teleimpedance.runtime.transport.config import EndpointConfig
+from teleimpedance.runtime.transport.session import Transport
+
+MS = 1_000_000
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def rig_for(port: int):
+    return parse_rig({"rig": {"name": f"fb{port}"},
+                      "follower": {"listen": [f"tcp/127.0.0.1:{port}"], "command_timeout_ms": 200.0},
+                      "master": {"listen": [], "connect": [f"tcp/127.0.0.1:{port}"]}})
+
+
+class FakeMaster:
+    """Commands at 200 Hz from t0; at ``touch_at`` s the index fingertip (DOF 3) gets 1 N."""
+
+    name = "fake_master"
+
+    def __init__(self, rig, port, hand, touch_at=0.3, fail_at=None, stop_at=None) -> None:
+        self.t = Transport(rig.transport, rig.rig.name, "master", EndpointConfig(connect=[f"tcp/127.0.0.1:{port}"])).open()
+        self.cmd = self.t.outlet("command")
+        self.states = self.t.inlet("state", "follower", capacity=512)
+        self.feedback = self.t.inlet("feedback", "follower", capacity=512)
+        self.hand = hand
+        self.touch_at, self.fail_at, self.stop_at = touch_at, fail_at, stop_at
+        self.last_cmd_ns = None
+        self.t0 = None
+        self.touched_ns = None
+        self.got_states, self.got_feedback = [], []
+
+    def step(self, now, period_s):
+        if self.t0 is None:
+            self.t0 = now
+        t = (now - self.t0) / 1e9
+        if (now - self.t0) % (5 * MS) < MS and (self.stop_at is None or t < self.stop_at):
+            self.cmd.send(wire.HandCommandMsg(np.full(6, 0.3), source_ns=now))
+            self.last_cmd_ns = now
+        if self.touched_ns is None and t >= self.touch_at:
+            self.hand.inject(forces=[0, 0, 0, 1.0, 0, 0])
+            self.touched_ns = now
+        if self.fail_at is not None and t >= self.fail_at:
+            self.hand.fail_reads = True
+        self.got_states += [r.msg for r in self.states.poll(limit=512)]
+        self.got_feedback += [r.msg for r in self.feedback.poll(limit=512)]
+
+
+def run_follower(duration_s, safe_mode="hold", **fake_kw):
+    port = free_port()
+    rig = rig_for(port)
+    rig.follower.safe_mode = safe_mode
+    hand = MemoryHand()
+    hand.configure()
+    hand.activate()
+    ft = Transport(rig.transport, rig.rig.name, "follower", rig.follower).open()
+    daemon = FollowerDaemon(rig, hand, ft)
+    sched = Scheduler(1000, RealClock(), gc_policy="normal", name="follower")
+    daemon.attach(sched)
+    fake = FakeMaster(rig, port, hand, **fake_kw)
+    sched.add_task(fake)
+    sent_log = []
+    sched.add_hook(lambda now: sent_log.append((now, daemon.mode, daemon.sent)))
+    try:
+        sched.run(duration_s=duration_s)
+    finally:
+        daemon.shutdown()
+        fake.t.close()
+        ft.close()
+    daemon.sent_log = sent_log
+    return daemon, fake, hand
+
+
+@pytest.mark.parametrize("safe_mode", ["hold", "open", "zero_torque"])
+def test_stale_commands_latch_the_configured_safe_command_every_tick(safe_mode):
+    daemon, fake, hand = run_follower(0.8, safe_mode=safe_mode, touch_at=10.0, stop_at=0.4)
+    log = daemon.sent_log
+    trip = next(i for i, (_, m, _) in enumerate(log) if i > 0 and m == wire.FollowerMode.SAFE
+                and log[i - 1][1] == wire.FollowerMode.ACTIVE)
+    # command_timeout_ms = 200: the trip is on the first tick after the newest command is 200 ms old (one
+    # more ms allowed for a late wake-up on a loaded machine)
+    assert 200 * MS < log[trip][0] - daemon.wd.last_recv_ns <= 200 * MS + 2 * MS
+    assert daemon.wd.last_recv_ns - fake.last_cmd_ns <= 3 * MS  # the last command was taken on a next tick
+    after = [c for _, _, c in log[trip + 1:]]
+    assert len(after) > 100
+    expected = {"hold": np.full(6, 0.3), "open": hand.limits.lower, "zero_torque": np.full(6, 0.3)}[safe_mode]
+    for c in after:
+        assert np.allclose(c.positions, expected, atol=1e-6)
+        assert (c.torques is not None and not c.torques.any()) if safe_mode == "zero_torque" else c.torques is None
+    assert all(c is not None for _, m, c in log[trip:]) and daemon.wd.reason == wire.SafeReason.STOPPING
+
+
+def test_contact_onset_becomes_one_vibration_event_with_its_onset_time():
+    daemon, fake, hand = run_follower(1.0)
+    assert daemon.wd.counters.resumes == 1 and daemon.mode == wire.FollowerMode.SAFE  # safe after shutdown
+    assert fake.got_feedback, "no feedback received"
+    last = fake.got_feedback[-1]
+    index_tip = 1  # VIBRATION_LOCATIONS[1]
+    assert last.vib_count[index_tip] == 1 and sum(last.vib_count) == 1
+    assert last.vib_amplitude[index_tip] == pytest.approx(1.0) and last.vib_duration[index_tip] == pytest.approx(0.1)
+    onset = last.vib_onset_ns[index_tip]
+    # F_n is a 3-sample mean: 1 N crosses 0.15 N on the first sample after the touch (within a few ms)
+    assert 0 <= onset - fake.touched_ns <= 5 * MS
+    # force feedback for the index: (1 − 0.15) / (4 − 0.15); glove order thumb, index, ...
+    assert last.force_feedback[1] == pytest.approx((1.0 - 0.15) / 3.85, abs=1e-6)
+    assert last.force_feedback[[0, 2, 3, 4]].tolist() == [0.0, 0.0, 0.0, 0.0]
+    assert last.contact == 0b00010
+    st = [s for s in fake.got_states if s.mode == wire.FollowerMode.ACTIVE][-1]
+    assert st.contact == 1 << 3 and st.forces[3] == pytest.approx(1.0)
+    assert np.allclose(st.positions, 0.3, atol=1e-6)  # position mode: the memory hand went there
+    before = [f for f in fake.got_feedback if f.vib_count[index_tip] == 0]
+    assert before and all(f.force_feedback[1] == 0.0 for f in before)
+
+
+def test_a_failing_hand_puts_the_follower_in_error_and_it_keeps_publishing():
+    daemon, fake, hand = run_follower(1.0, touch_at=10.0, fail_at=0.4)
+    assert daemon.mode == wire.FollowerMode.ERROR and daemon.hand_errors == 1
+    assert hand.faults["device_error"] == 1 and hand.error_reason == daemon.error and "fail_reads" in daemon.error
+    modes = [s.mode for s in fake.got_states]
+    assert wire.FollowerMode.ACTIVE in modes
+    first_error = modes.index(wire.FollowerMode.ERROR)
+    assert all(m == wire.FollowerMode.ERROR for m in modes[first_error:])
+    assert len(modes) - first_error >= 50  # ~0.6 s at 200 Hz: the loop went on publishing
+    assert fake.got_states[-1].safe_reason == wire.SafeReason.DEVICE_ERROR
+    # the hand's safe action ([follower] safe_mode = "hold") ran when it failed: hold the pose at the force floor
+    assert np.allclose(hand.sent[-1].positions, 0.3, atol=1e-6)
+    assert hand.sent[-1].max_forces.tolist() == [1.0] * 6 and hand.sent[-1].torques is None
+
+
+class FakeFollower:
+    """Publishes feedback: force levels and, from ``pulse_at`` s, one new thumb-tip vibration event."""
+
+    name = "fake_follower"
+
+    def __init__(self, rig, port) -> None:
+        self.t = Transport(rig.transport, rig.rig.name, "follower",
+                           EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"])).open()
+        self.t.announce()
+        self.fb = self.t.outlet("feedback")
+        self.cmds = self.t.inlet("command", "master", capacity=512)
+        self.t0 = None
+        self.onset_ns = None
+        self.got = []
+
+    def step(self, now, period_s):
+        if self.t0 is None:
+            self.t0 = now
+        t = (now - self.t0) / 1e9
+        count = [5, 0, 0, 0, 0, 0, 0, 0]  # events that happened before the master listened
+        onset = [1, 0, 0, 0, 0, 0, 0, 0]
+        if t >= 0.5:
+            if self.onset_ns is None:
+                self.onset_ns = now
+            count[0], onset[0] = 6, self.onset_ns
+        if (now - self.t0) % (10 * MS) < MS:
+            self.fb.send(wire.FeedbackMsg(np.array([0.7, 0.1, 0.0, 0.0, 0.2]), vib_count=tuple(count),
+                                          vib_amplitude=np.full(8, 0.6), vib_duration=np.full(8, 0.05),
+                                          vib_onset_ns=tuple(onset)))
+        self.got += [r for r in self.cmds.poll(limit=512)]
+
+
+def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands():
+    port = free_port()
+    rig = rig_for(port)
+    fake = FakeFollower(rig, port)
+    glove = MemoryGlove()
+    glove.flexion = np.full((5, 2), 0.7)  # each finger's joints sum to 1.4 rad: half of the 2.8 rad range
+    glove.configure()
+    glove.activate()
+    mt = Transport(rig.transport, rig.rig.name, "master", rig.master).open()
+    daemon = MasterDaemon(rig, glove, (rig.master.hand_lower_rad, rig.master.hand_upper_rad), mt)
+    sched = Scheduler(1000, RealClock(), gc_policy="normal", name="master")
+    sched.add_task(fake)
+    daemon.attach(sched)
+    try:
+        sched.run(duration_s=1.0)
+    finally:
+        daemon.shutdown()
+        mt.close()
+        fake.t.close()
+    pulses = [c for c in glove.sent if c.vibration]
+    assert len(pulses) == 1 and daemon.pulses == 1  # the baseline count 5 gave none, 5 → 6 gave one
+    assert set(pulses[0].vibration) == {"thumb_tip"}
+    assert pulses[0].vibration["thumb_tip"].amplitude == pytest.approx(0.6)
+    assert pulses[0].force_feedback.tolist() == pytest.approx([0.7, 0.1, 0.0, 0.0, 0.2])
+    assert daemon.e2e.contact_to_vibration.count == 1
+    assert 0 < daemon.e2e.contact_to_vibration.max < 50 * MS
+    assert glove.sent[-1].force_feedback.tolist() == [0.0] * 5  # safe command at shutdown
+    # commands: 200 Hz, adaptive mode, positions from the glove mapping, stamped with the glove reading
+    assert len(fake.got) >= 150
+    cmd = fake.got[-1].msg
+    assert cmd.mode == wire.ControlMode.ADAPTIVE_IMPEDANCE and cmd.source_ns > 0
+    upper = np.array(rig.master.hand_upper_rad)
+    assert np.allclose(cmd.positions[:4], 0.5 * upper[:4], atol=1e-5)  # 1.4 of 2.8 rad → half way
+    assert [r.header.seq for r in fake.got] == list(range(fake.got[0].header.seq, fake.got[-1].header.seq + 1))
