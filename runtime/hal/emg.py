@@ -50,17 +50,19 @@ class EmgSensor(Device):
         stamps = np.asarray(stamps, dtype=np.int64).reshape(-1)
         if len(stamps) != len(samples):
             raise ValueError(f"{self._name()}: {len(stamps)} stamps for {len(samples)} samples")
-        good = np.isfinite(samples).all(axis=1)
-        if not good.all():
+        if len(stamps) == 0:
+            return EmgBlock(samples, stamps)
+        lo, hi = self.sample_range
+        flags = 0
+        saturated = None
+        if not np.isfinite(samples).all():
+            good = np.isfinite(samples).all(axis=1)
             dropped = int((~good).sum())
             self.faults["nonfinite_sample"] += dropped
             self.last_fault = f"{self._name()}: dropped {dropped} non-finite samples"
             samples, stamps = samples[good], stamps[good]
-        lo, hi = self.sample_range
-        rail = (samples <= lo) | (samples >= hi)
-        flags = 0
-        saturated = None
-        if rail.any():
+        if len(samples) and (samples.min() <= lo or samples.max() >= hi):
+            rail = (samples <= lo) | (samples >= hi)
             flags |= F.SATURATED
             saturated = rail
             self.faults["saturated_sample"] += int(rail.any(axis=1).sum())
