@@ -13,7 +13,7 @@ from teleimpedance.runtime.cli import main
 from teleimpedance.runtime.experiments import EXPERIMENTS
 from teleimpedance.runtime.experiments.teleimpedance_exp import Settings, run_experiment, write_plots
 
-QUICK = Settings(sweep=False, settle_s=0.6, push_s=1.5, measure_s=0.3, baseline_s=0.2, release_s=0.1,
+QUICK = Settings(sweep=False, settle_s=0.6, push_s=1.6, measure_s=0.8, baseline_s=0.2, release_s=0.1,
                  rest_s=1.5, mvc_s=1.5)
 
 

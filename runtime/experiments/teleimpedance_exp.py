@@ -54,7 +54,8 @@ class Settings:
     settle_s: float = 1.0  # rest between the end of the sweep and the push
     push_s: float = 2.0
     release_s: float = 0.5
-    measure_s: float = 0.5  # the last part of the push window, averaged for the loaded position
+    measure_s: float = 1.0  # the last part of the push window, averaged for the loaded position (K(t) follows
+    # the EMG noise at a few Hz and the arm lags it; 1 s of averaging keeps the measured K within ~2 %)
     baseline_s: float = 0.3  # the last part of the settle window, averaged for the unloaded position
     seed: int = 0
     variability: float = 0.1  # sweep-trial variability (hal_sim.stylus.SweepPath)
@@ -420,7 +421,8 @@ def add_arguments(p) -> None:
 
 def settings_from_args(args) -> Settings:
     return Settings(low=args.low, high=args.high, sweep=not args.no_sweep, push_n=args.push,
-                    push_axis=args.push_axis, push_s=args.push_s, seed=args.seed, variability=args.variability,
+                    push_axis=args.push_axis, push_s=args.push_s, measure_s=min(Settings.measure_s, args.push_s / 2),
+                    seed=args.seed, variability=args.variability,
                     beta=args.beta)
 
 
