@@ -88,6 +88,11 @@ class ContactDetector:
         self.onsets = 0  # counts of finger onsets / releases since construction
         self.releases = 0
 
+    @property
+    def latest(self) -> np.ndarray:
+        """The newest raw fingertip forces (5,), N (a view into the sample ring)."""
+        return self._ring[self._slot - 1]
+
     def reset(self) -> None:
         """Forget all samples and contacts (no events are emitted)."""
         self.__init__(self.params)

@@ -389,10 +389,12 @@ class IdentifierParams:
     both inputs live on the normalised universe ``[0, 1]`` with five evenly spaced terms (XS at 0 … XL at 1,
     half triangles at the bounds); the scale factors are the reciprocals of the physical full scale, so
     ``force_full_scale_N`` of force and ``rate_full_scale_N_per_s`` of rate are "XL". The defaults are ours
-    (not from the paper), sized for an Inspire-like hand: 4 N is the top of the F_r range; 300 N/s is the
-    initial force rate of a fingertip closing at about 5 cm/s on a 6000 N/m object (a hard plastic bottle),
-    so the soft objects of hal_sim (250–2000 N/m) spread over XS..L and only rigid ones saturate. Calibrate
-    per rig and operator speed: the stiffest object should saturate both inputs, the softest stay near XS.
+    (not from the paper), sized for an Inspire-like hand and the identification's 50 ms force samples
+    (:mod:`~teleimpedance.tasks.identification`): 4 N is the top of the F_r range; 30 N/s is the rate at
+    which a force step of 4.5 N (a rigid object) appears in three-sample means 50 ms apart, and above the
+    peak rates hal_sim's objects build up under the fixed gain (about 5–10 N/s with the hand closing in 2 s).
+    Calibrate per rig and operator speed: the stiffest object should saturate both inputs, the softest stay
+    near XS.
 
     Outputs: F_r in [1, 4] N and K_r in [1, 5] (paper §3.1) with five symmetric triangles peaked evenly from
     the bottom to the top of the range. The paper's Figure 5b shows the very hard object at exactly 4 N and 5,
@@ -402,7 +404,7 @@ class IdentifierParams:
     """
 
     force_full_scale_N: float = 4.0  # 1/α1 = 1/β1
-    rate_full_scale_N_per_s: float = 300.0  # 1/α2 = 1/β2
+    rate_full_scale_N_per_s: float = 30.0  # 1/α2 = 1/β2
     force_range_N: tuple[float, float] = (1.0, 4.0)  # F_r (paper §3.1)
     stiffness_range: tuple[float, float] = (1.0, 5.0)  # K_r (paper §3.1), stiffness coefficient
 

@@ -200,7 +200,7 @@ class HandPipeline:
 
         # 3. identification window (running peaks; one fuzzy evaluation when the window closes).
         ident = self.identification
-        r.identification = ident.sample(contact.force, contact.rate, contact.in_contact, state.stamp_ns)
+        r.identification = ident.sample(contact.latest, state.stamp_ns)
         identified = ident.identified
         if identified != r.identified or r.identification is not None:
             r.identified = identified

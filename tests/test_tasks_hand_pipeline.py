@@ -85,7 +85,7 @@ def test_adaptive_sequence_open_loop(dcp):
     """Forces pressed on four fingers (ring stays free), then released: fixed gain, identification after
     the 1 s window, K_s sliding from K_0 to K_r on the fingers in contact, the torque ceiling, and reset."""
     p = pipeline(dcp, "adaptive")
-    forces = contact_trace(fingers=(0, 2, 3, 4))
+    forces = contact_trace(fingers=(0, 2, 3, 4), slope=10.0)
     target = np.full(6, 1.2)
     q = np.full(6, 0.6)
     log = []
@@ -99,8 +99,8 @@ def test_adaptive_sequence_open_loop(dcp):
     done = [(k, ident) for k, *_, ident in log if ident is not None]
     assert len(done) == 1 and done[0][0] == onset_k + 1000
     k_id, ident = done[0]
-    assert ident.force_N == pytest.approx(3.0) and ident.rate_N_per_s == pytest.approx(20.0, rel=1e-6)
-    f_r, k_r = p.identification.identifier.identify(3.0, 20.0)
+    assert ident.force_N == pytest.approx(3.0) and ident.rate_N_per_s == pytest.approx(10.0, rel=1e-6)
+    f_r, k_r = p.identification.identifier.identify(3.0, 10.0)
     assert (ident.F_r, ident.K_r) == pytest.approx((f_r, k_r))
     # before identification: fixed gain everywhere, F_r unknown
     _, _, identified, F_r, _, k_s, torques, _ = log[k_id - 1]
