@@ -7,6 +7,7 @@ MODULES: tuple[str, ...] = (
     "teleimpedance.runtime.commands.config_cmd",
     "teleimpedance.runtime.commands.devices",
     "teleimpedance.runtime.commands.demo",
+    "teleimpedance.runtime.commands.emulate",
     "teleimpedance.runtime.commands.experiment",
     "teleimpedance.runtime.commands.calibrate",
     "teleimpedance.runtime.commands.follower",

@@ -1,0 +1,137 @@
+"""Inspire serial driver: state-update rate against what the wire allows for the registers it reads.
+
+    .venv/bin/python benchmarks/bench_inspire_serial.py [--seconds 2] [--turnaround 0] [--json FILE]
+
+The firmware emulator runs in its own process on a pty and **paces every reply at the configured baud rate**
+(10 bits per byte, 8N1: a reply is released when request + reply bytes could have crossed a 115200-baud
+wire). A pty has no baud rate of its own, so without this pacing the figure would mean nothing. The hand's own
+turnaround is not modelled unless ``--turnaround`` is given (pyrh56 measured 6.64 ms per 12-byte read on real
+hardware, of which 2.5 ms is wire time).
+
+Wire limit = baud / 10 / (request + reply bytes of one feedback cycle). Measured = complete states per second
+delivered by ``read()``. Both feedback layouts are run, each driven two ways, side by side in one run:
+- by a 1 kHz control loop (RealClock, absolute deadlines; one ``read()`` per tick): the real use;
+- by a 10 kHz poll loop: what the pipeline achieves when a reply is noticed within 0.1 ms.
+The driver only moves on when it is polled, so at 1 kHz each transaction waits 0.5 ms on average for the
+next tick after its reply: two transactions per state (the default layout) cost ~1 ms per 7.6 ms cycle.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import tempfile
+import time
+
+import numpy as np
+
+TARGET = 0.90
+
+
+def _serve(link: str, ready, stop, turnaround: float) -> None:
+    from teleimpedance.hal_sim.inspire_emulator import InspireEmulator, KinematicBackend
+
+    with InspireEmulator(backend=KinematicBackend(), turnaround_s=turnaround) as emu:
+        emu.serve_pty(link)
+        emu.start()
+        ready.set()
+        stop.wait()
+
+
+def measure(link: str, block: bool, poll_hz: int, seconds: float) -> dict:
+    from teleimpedance.drivers.inspire import InspireSerialHand
+    from teleimpedance.runtime.clock import RealClock
+    from teleimpedance.runtime.hal import flags
+
+    hand = InspireSerialHand(link, feedback="block" if block else "split")
+    hand.configure()
+    hand.activate()
+    clock = RealClock()
+    period = 1_000_000_000 // poll_hz
+    read_ns, stamps = [], []
+    n0 = hand.states_completed
+    t_start = clock.now_ns()
+    deadline = t_start + period
+    end = t_start + int(seconds * 1e9)
+    while deadline < end:
+        clock.sleep_until(deadline)
+        deadline += period
+        t0 = time.perf_counter_ns()
+        s = hand.read()
+        read_ns.append(time.perf_counter_ns() - t0)
+        if not s.flags & flags.STALE:
+            stamps.append(s.stamp_ns)
+    elapsed = (clock.now_ns() - t_start) / 1e9
+    states = hand.states_completed - n0
+    faults = dict(hand.faults)
+    result = {
+        "layout": "block (1 read)" if block else "split (2 reads)",
+        "poll_hz": poll_hz,
+        "bytes_per_state": hand.feedback_wire_bytes(),
+        "wire_limit_hz": hand.wire_limited_rate_hz(),
+        "measured_hz": states / elapsed,
+        "state_interval_ms_p50": float(np.median(np.diff(stamps)) / 1e6) if len(stamps) > 2 else float("nan"),
+        "state_interval_ms_p99": float(np.percentile(np.diff(stamps), 99) / 1e6) if len(stamps) > 2 else float("nan"),
+        "read_us_p50": float(np.median(read_ns) / 1e3),
+        "read_us_p99": float(np.percentile(read_ns, 99) / 1e3),
+        "read_us_max": float(np.max(read_ns) / 1e3),
+        "faults": faults,
+    }
+    result["ratio"] = result["measured_hz"] / result["wire_limit_hz"]
+    hand.finalize()
+    return result
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=2.0, help="duration of each of the four runs")
+    parser.add_argument("--turnaround", type=float, default=0.0, help="emulated hand turnaround per reply, s")
+    parser.add_argument("--json", default=None, help="also write the results to this file")
+    args = parser.parse_args()
+
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    ctx = mp.get_context("spawn")
+    link = os.path.join(tempfile.mkdtemp(prefix="bench-inspire-"), "ttyINSPIRE")
+    ready, stop = ctx.Event(), ctx.Event()
+    server = ctx.Process(target=_serve, args=(link, ready, stop, args.turnaround), daemon=True)
+    server.start()
+    results = []
+    try:
+        if not ready.wait(30):
+            console.print("[red]emulator process did not start[/red]")
+            return 1
+        runs = [(False, 1000), (False, 10_000), (True, 1000), (True, 10_000)]
+        with console.status("measuring") as status:
+            for block, hz in runs:
+                status.update(f"{'block' if block else 'split'} layout, polled at {hz} Hz, {args.seconds} s")
+                results.append(measure(link, block, hz, args.seconds))
+    finally:
+        stop.set()
+        server.join(5)
+
+    table = Table(title=f"Inspire serial state rate vs wire limit (115200 baud, emulator paced at 10 bits/byte, "
+                        f"turnaround {args.turnaround * 1e3:.1f} ms)")
+    for col in ("feedback", "polled at", "bytes/state", "wire limit Hz", "measured Hz", "ratio",
+                "interval p50/p99 ms", "read() p50/p99/max µs", "faults"):
+        table.add_column(col)
+    for r in results:
+        ok = "green" if r["ratio"] >= TARGET else "yellow"
+        table.add_row(r["layout"], f"{r['poll_hz']} Hz", str(r["bytes_per_state"]), f"{r['wire_limit_hz']:.1f}",
+                      f"{r['measured_hz']:.1f}", f"[{ok}]{r['ratio'] * 100:.1f} %[/{ok}]",
+                      f"{r['state_interval_ms_p50']:.2f} / {r['state_interval_ms_p99']:.2f}",
+                      f"{r['read_us_p50']:.0f} / {r['read_us_p99']:.0f} / {r['read_us_max']:.0f}",
+                      ", ".join(f"{k}={v}" for k, v in r["faults"].items()) or "none")
+    console.print(table)
+    console.print(f"target: ratio >= {TARGET * 100:.0f} % of the wire limit for the registers read")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"turnaround_s": args.turnaround, "runs": results}, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

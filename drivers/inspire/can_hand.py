@@ -1,0 +1,256 @@
+"""``InspireCanHand`` (``driver = "inspire-can"``): the RH56 over CAN with 29-bit ids (devices.md §2.6).
+
+Works on any python-can interface: ``socketcan`` on the rig, ``virtual`` or ``udp_multicast`` in tests.
+Classic CAN carries 8 bytes, so every register block is split into **one frame per DOF** (the vendor
+examples write one DOF per frame; multi-DOF frames on classic CAN are unverified). Requests and replies share
+an identifier, so up to ``window`` frames are in flight at once and each reply is matched by its id.
+
+Feedback cycle: ANGLE_ACT, FORCE_ACT (6 frames of 2 bytes each), ERROR, STATUS (6 frames of 1 byte each).
+System registers are remapped over CAN (CLEAR_ERROR 4016, ...); the engine translates serial addresses.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from . import registers as R
+from .can_protocol import CanIdError, decode_id, encode_id, split_per_dof, write_succeeded
+from .hand_base import InspireHand
+from .transaction import LinkDown, Listener, Transaction
+
+#: serial byte address -> CAN address for the remapped system registers.
+_SERIAL_TO_CAN = {R.BY_NAME[name].address: addr for name, addr in R.CAN_ADDRESS.items() if name in R.BY_NAME}
+
+
+def can_register_address(serial_address: int) -> int:
+    """The CAN address of a serial byte address (motion registers >= 1472 keep theirs)."""
+    if serial_address in _SERIAL_TO_CAN:
+        return _SERIAL_TO_CAN[serial_address]
+    if serial_address < R.VOLTAGE.address:
+        raise ValueError(f"register {serial_address} has no documented CAN address")
+    return serial_address
+
+
+@dataclass
+class _FrameJob:
+    can_id: int
+    offset: int  # byte offset inside the transaction's block
+    data: bytes  # write payload, or the one-byte read count
+    count: int  # bytes expected back (reads)
+    deadline: int = 0
+    attempts: int = 0
+
+
+class CanEngine:
+    """Per-DOF request/reply frames for one transaction at a time, several frames in flight."""
+
+    def __init__(self, bus_factory, hand_id: int, reply_timeout_s: float, max_attempts: int, window: int,
+                 listener: Listener) -> None:
+        self.bus_factory = bus_factory
+        self.hand_id = hand_id
+        self.reply_timeout_ns = int(reply_timeout_s * 1e9)
+        self.max_attempts = max_attempts
+        self.window = window
+        self.listener = listener
+        self.bus = None
+        self.current: Transaction | None = None
+        self._pending: deque[_FrameJob] = deque()
+        self._inflight: dict[int, _FrameJob] = {}
+        self._result = bytearray()
+        self._accepted = True
+
+    def open(self) -> None:
+        import can
+
+        try:
+            self.bus = self.bus_factory()
+        except (can.CanError, OSError, ValueError) as exc:
+            self.bus = None
+            raise LinkDown(str(exc)) from exc
+        self.current = None
+
+    def close(self) -> None:
+        self.current = None
+        self._pending.clear()
+        self._inflight.clear()
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except Exception:  # python-can backends raise assorted errors on shutdown of a dead interface
+                pass
+        self.bus = None
+
+    def idle(self) -> bool:
+        return self.current is None
+
+    def submit(self, txn: Transaction, now_ns: int) -> None:
+        base = can_register_address(txn.address)
+        flag = R.CAN_FLAG_READ if txn.kind == "read" else R.CAN_FLAG_WRITE
+        pieces = split_per_dof(base, txn.length if txn.kind == "read" else txn.data, txn.width)
+        self._pending = deque(
+            _FrameJob(encode_id(flag, addr, self.hand_id), addr - base,
+                      bytes((piece,)) if txn.kind == "read" else piece,
+                      piece if txn.kind == "read" else 0)
+            for addr, piece in pieces
+        )
+        self._inflight.clear()
+        self._result = bytearray(txn.length if txn.kind == "read" else 0)
+        self._accepted = True
+        txn.attempts = 1
+        self.current = txn
+        self._pump(now_ns)
+
+    def send_unacknowledged(self, txn: Transaction, now_ns: int) -> None:
+        import can
+
+        self.current = None
+        self._pending.clear()
+        self._inflight.clear()
+        base = can_register_address(txn.address)
+        for addr, piece in split_per_dof(base, txn.data, txn.width):
+            try:
+                self.bus.send(can.Message(arbitration_id=encode_id(R.CAN_FLAG_WRITE, addr, self.hand_id),
+                                          is_extended_id=True, data=piece), timeout=0)
+            except (can.CanError, OSError) as exc:
+                raise LinkDown(str(exc)) from exc
+
+    def _send(self, job: _FrameJob, now_ns: int) -> None:
+        import can
+
+        job.attempts += 1
+        job.deadline = now_ns + self.reply_timeout_ns
+        self.current.attempts = max(self.current.attempts, job.attempts)
+        try:
+            self.bus.send(can.Message(arbitration_id=job.can_id, is_extended_id=True, data=job.data), timeout=0)
+        except (can.CanError, OSError) as exc:
+            raise LinkDown(str(exc)) from exc
+        self._inflight[job.can_id] = job
+
+    def _pump(self, now_ns: int) -> None:
+        while self._pending and len(self._inflight) < self.window:
+            self._send(self._pending.popleft(), now_ns)
+
+    def poll(self, now_ns: int) -> None:
+        import can
+
+        if self.bus is None:
+            raise LinkDown("bus is not open")
+        try:
+            while (msg := self.bus.recv(timeout=0)) is not None:
+                self._on_message(msg, now_ns)
+        except can.CanError as exc:
+            raise LinkDown(str(exc)) from exc
+        if self.current is None:
+            return
+        for job in [j for j in self._inflight.values() if now_ns >= j.deadline]:
+            self._retry(job, now_ns, "timeout")
+            if self.current is None:
+                return
+        self._pump(now_ns)
+        if not self._pending and not self._inflight:
+            txn, self.current = self.current, None
+            self.listener.transaction_done(txn, bytes(self._result), self._accepted, now_ns)
+
+    def _on_message(self, msg, now_ns: int) -> None:
+        if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
+            self.listener.count("garbage", f"ignored a non-RH56 frame 0x{msg.arbitration_id:X}")
+            return
+        try:
+            fields = decode_id(msg.arbitration_id)
+        except CanIdError as exc:
+            self.listener.count("garbage", str(exc))
+            return
+        if fields.hand_id != self.hand_id:
+            self.listener.count("foreign_reply", f"ignored a frame for hand id {fields.hand_id}")
+            return
+        job = self._inflight.get(msg.arbitration_id) if self.current is not None else None
+        if job is None:
+            self.listener.count("unexpected_reply", f"ignored frame 0x{msg.arbitration_id:08X} matching no request")
+            return
+        data = bytes(msg.data)
+        if self.current.kind == "read":
+            if len(data) != job.count:
+                self._retry(job, now_ns, "corrupted_reply")
+                return
+            self._result[job.offset:job.offset + job.count] = data
+        else:
+            self._accepted = self._accepted and write_succeeded(data)
+        del self._inflight[msg.arbitration_id]
+
+    def _retry(self, job: _FrameJob, now_ns: int, reason: str) -> None:
+        txn = self.current
+        self.listener.attempt_failed(txn, reason, now_ns)
+        if job.attempts >= self.max_attempts:
+            self.current = None
+            self._pending.clear()
+            self._inflight.clear()
+            self.listener.transaction_failed(txn, reason, now_ns)
+            return
+        self.listener.count("retry", f"resending frame 0x{job.can_id:08X} after {reason}")
+        del self._inflight[job.can_id]
+        self._send(job, now_ns)
+
+
+class InspireCanHand(InspireHand):
+    """Inspire RH56 on a CAN bus. ``InspireCanHand(channel="can0")``; tests: ``interface="virtual"``."""
+
+    class Settings(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        channel: str = Field(description="python-can channel, e.g. can0 (socketcan) or any name (virtual)")
+        interface: str = Field("socketcan", description="python-can interface: socketcan, virtual, udp_multicast, ...")
+        hand_id: int = Field(1, ge=1, le=254)
+        bitrate: int | None = Field(None, description="passed to python-can for interfaces that set it")
+        window: int = Field(6, ge=1, le=64, description="frames in flight at once")
+        reply_timeout_s: float = Field(0.01, gt=0)
+        max_attempts: int = Field(3, ge=1)
+        max_consecutive_failures: int = Field(6, ge=1)
+        reconnect_interval_s: float = Field(0.1, gt=0)
+        reconnect_grace_s: float = Field(2.0, gt=0)
+        startup_timeout_s: float = Field(1.0, gt=0)
+        default_speed: int = Field(1000, ge=0, le=1000)
+        default_force_g: int = Field(1000, ge=0, le=1000)
+        safe_mode: Literal["open", "hold", "zero_torque"] = "open"
+        strict: bool = False
+
+    def __init__(self, channel: str, interface: str = "socketcan", hand_id: int = 1, *, bitrate: int | None = None,
+                 window: int = 6, reply_timeout_s: float = 0.01, max_attempts: int = 3,
+                 max_consecutive_failures: int = 6, reconnect_interval_s: float = 0.1,
+                 reconnect_grace_s: float = 2.0, startup_timeout_s: float = 1.0, default_speed: int = 1000,
+                 default_force_g: int = 1000, safe_mode: str = "open", strict: bool = False, clock=None,
+                 bus_kwargs: dict | None = None) -> None:
+        super().__init__(hand_id=hand_id, link_name=f"{interface}:{channel}", reply_timeout_s=reply_timeout_s,
+                         max_attempts=max_attempts, max_consecutive_failures=max_consecutive_failures,
+                         reconnect_interval_s=reconnect_interval_s, reconnect_grace_s=reconnect_grace_s,
+                         startup_timeout_s=startup_timeout_s, default_speed=default_speed,
+                         default_force_g=default_force_g, safe_mode=safe_mode, strict=strict, clock=clock)
+        self.channel = channel
+        self.interface = interface
+        self.bitrate = bitrate
+        self.window = window
+        self.bus_kwargs = dict(bus_kwargs or {})
+
+    def _open_bus(self):
+        import can
+
+        kwargs = dict(self.bus_kwargs)
+        if self.bitrate is not None:
+            kwargs["bitrate"] = self.bitrate
+        # Only frames for this hand id reach us (ids carry the hand id in bits 0-13).
+        filters = [{"can_id": self.hand_id, "can_mask": 0x3FFF, "extended": True}]
+        return can.Bus(interface=self.interface, channel=self.channel, can_filters=filters,
+                       receive_own_messages=False, **kwargs)
+
+    def _make_engine(self) -> CanEngine:
+        return CanEngine(self._open_bus, self.hand_id, self.reply_timeout_s, self.max_attempts, self.window, self)
+
+    def _feedback_reads(self) -> list[Transaction]:
+        return [
+            Transaction.read(R.ANGLE_ACT.address, R.ANGLE_ACT.size, purpose="angle_act"),
+            Transaction.read(R.FORCE_ACT.address, R.FORCE_ACT.size, purpose="force_act"),
+            Transaction.read(R.ERROR.address, R.ERROR.size, width=1, purpose="error"),
+            Transaction.read(R.STATUS.address, R.STATUS.size, width=1, purpose="status", completes_state=True),
+        ]

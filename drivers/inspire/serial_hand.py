@@ -1,0 +1,303 @@
+"""``InspireSerialHand`` (``driver = "inspire-serial"``): the RH56 over RS485/RS232 with its private frame.
+
+One transaction is in flight at a time (RS485 is half duplex). The engine writes the request with a
+non-blocking write, collects reply bytes with non-blocking reads whenever the driver polls, and times out
+an attempt ``reply_timeout_s`` after the request and reply could have crossed the wire at the configured
+baud rate (10 bits per byte). No thread, no blocking call on the control loop's path.
+
+Feedback cycle (two reads, 88 bytes on the wire, 7.6 ms at 115200 baud)::
+
+    read ANGLE_ACT            1546, 12 bytes   request 9 + reply 20
+    read FORCE_ACT..TEMP      1582, 42 bytes   request 9 + reply 50  (FORCE_ACT, CURRENT, ERROR, STATUS, TEMP)
+
+The 24 bytes between them (1558–1581) are not documented. ``feedback="block"`` reads ANGLE_ACT..TEMP
+(1546–1623, 78 bytes) in one transaction instead: one request, one turnaround and one poll per state instead
+of two (95 bytes, 8.2 ms at 115200 baud; on the real hand, whose turnaround is ~4 ms per transaction, that
+is the bigger win). Whether every firmware answers a read across the gap is unverified, so the default
+``feedback="auto"`` starts with the block read and falls back to the two reads for good (counted as
+``feedback_block_unsupported``) if the block read fails on every attempt before it ever succeeded.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from . import registers as R
+from .hand_base import InspireHand
+from .protocol import (
+    ACK_ACCEPTED,
+    CMD_READ,
+    CMD_WRITE,
+    OVERHEAD,
+    ChecksumError,
+    Frame,
+    FrameError,
+    GarbageError,
+    ProtocolError,
+    StreamParser,
+    read_request,
+    write_request,
+)
+from .transaction import LinkDown, Listener, Transaction
+
+BAUD_RATES = (115200, 57600, 19200)
+BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
+
+
+def wire_bytes(txn: Transaction) -> int:
+    """Request plus reply bytes of ``txn`` on the serial wire."""
+    if txn.kind == "read":
+        return (OVERHEAD + 1) + (OVERHEAD + txn.length)
+    return (OVERHEAD + txn.length) + (OVERHEAD + 1)
+
+
+class PySerialTransport:
+    """A pyserial port opened non-blocking (``timeout=0``, ``write_timeout=0``): every call returns at once."""
+
+    def __init__(self, port: str, baudrate: int = 115200) -> None:
+        self.port = port
+        self.baudrate = baudrate
+        self._ser = None
+
+    def open(self) -> None:
+        import serial  # pyserial; imported here so choosing another driver never imports it
+
+        try:
+            self._ser = serial.Serial(port=self.port, baudrate=self.baudrate, bytesize=8, parity="N", stopbits=1,
+                                      timeout=0, write_timeout=0, exclusive=True)
+            self._ser.reset_input_buffer()
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self._ser = None
+            raise LinkDown(str(exc)) from exc
+
+    def close(self) -> None:
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            except OSError:
+                pass
+        self._ser = None
+
+    def write(self, data: bytes) -> int:
+        if self._ser is None:
+            raise LinkDown(f"{self.port} is not open")
+        try:
+            return self._ser.write(data) or 0
+        except OSError as exc:  # serial.SerialException derives from OSError
+            raise LinkDown(str(exc)) from exc
+
+    def read(self) -> bytes:
+        if self._ser is None:
+            raise LinkDown(f"{self.port} is not open")
+        try:
+            return self._ser.read(4096)
+        except OSError as exc:
+            raise LinkDown(str(exc)) from exc
+
+
+class SerialEngine:
+    """One transaction at a time over a byte transport; see the module docstring."""
+
+    def __init__(self, transport, hand_id: int, baudrate: int, reply_timeout_s: float, max_attempts: int,
+                 listener: Listener) -> None:
+        self.transport = transport
+        self.hand_id = hand_id
+        self.byte_ns = BITS_PER_BYTE * 1_000_000_000 // baudrate
+        self.reply_timeout_ns = int(reply_timeout_s * 1e9)
+        self.max_attempts = max_attempts
+        self.listener = listener
+        self.parser = StreamParser(reply=True)
+        self.current: Transaction | None = None
+        self._out = bytearray()
+        self._request = b""
+        self._sent_at = 0
+        self._deadline = 0
+        self._corrupt = False
+
+    def open(self) -> None:
+        self.transport.open()
+        self.parser.reset()
+        self.current = None
+        self._out.clear()
+
+    def close(self) -> None:
+        self.current = None
+        self._out.clear()
+        self.transport.close()
+
+    def idle(self) -> bool:
+        return self.current is None
+
+    def submit(self, txn: Transaction, now_ns: int) -> None:
+        if txn.kind == "read":
+            self._request = read_request(self.hand_id, txn.address, txn.length)
+        else:
+            self._request = write_request(self.hand_id, txn.address, txn.data)
+        txn.attempts = 0
+        self.current = txn
+        self._transmit(now_ns)
+
+    def send_unacknowledged(self, txn: Transaction, now_ns: int) -> None:
+        self.current = None
+        self._out.clear()
+        self.transport.write(write_request(self.hand_id, txn.address, txn.data) if txn.kind == "write"
+                             else read_request(self.hand_id, txn.address, txn.length))
+
+    def _transmit(self, now_ns: int) -> None:
+        self.current.attempts += 1
+        self._corrupt = False
+        self._out[:] = self._request
+        self._write_some(now_ns)
+
+    def _write_some(self, now_ns: int) -> None:
+        n = self.transport.write(bytes(self._out))
+        del self._out[:n]
+        if not self._out:
+            self._sent_at = now_ns
+            self._deadline = now_ns + wire_bytes(self.current) * self.byte_ns + self.reply_timeout_ns
+
+    def poll(self, now_ns: int) -> None:
+        if self._out:
+            self._write_some(now_ns)
+        data = self.transport.read()
+        if data:
+            for event in self.parser.feed(data):
+                if isinstance(event, ProtocolError):
+                    self._on_error(event)
+                else:
+                    self._on_frame(event, now_ns)
+        txn = self.current
+        if txn is None or self._out:
+            return
+        if self._corrupt and not data and now_ns >= self._sent_at + wire_bytes(txn) * self.byte_ns:
+            self._retry(now_ns, "corrupted_reply")  # the line has gone quiet after a corrupted reply
+        elif now_ns >= self._deadline:
+            self._retry(now_ns, "timeout")
+
+    def _on_error(self, err: ProtocolError) -> None:
+        if isinstance(err, (ChecksumError, FrameError)) and self.current is not None:
+            self._corrupt = True  # a header-bearing frame that is not valid: most likely our reply, damaged
+            return
+        reason = "garbage" if isinstance(err, GarbageError) else "corrupted_reply"
+        self.listener.count(reason, str(err))
+
+    def _on_frame(self, frame: Frame, now_ns: int) -> None:
+        if frame.hand_id != self.hand_id:
+            self.listener.count("foreign_reply", f"ignored a reply from hand id {frame.hand_id}")
+            return
+        txn = self.current
+        if txn is None or not _matches(txn, frame):
+            self.listener.count("unexpected_reply", f"ignored a {frame.kind} at {frame.address} "
+                                                    f"({len(frame.data)} bytes) that matches no request")
+            return
+        self.current = None
+        self._corrupt = False
+        if txn.kind == "read":
+            self.listener.transaction_done(txn, frame.data, True, now_ns)
+        else:
+            self.listener.transaction_done(txn, b"", frame.result == ACK_ACCEPTED, now_ns)
+
+    def _retry(self, now_ns: int, reason: str) -> None:
+        txn = self.current
+        self.listener.attempt_failed(txn, reason, now_ns)
+        if txn.attempts >= self.max_attempts:
+            self.current = None
+            self.listener.transaction_failed(txn, reason, now_ns)
+            return
+        self.listener.count("retry", f"resending {txn.kind} at {txn.address} after {reason}")
+        self._transmit(now_ns)
+
+
+def _matches(txn: Transaction, frame: Frame) -> bool:
+    if txn.kind == "read":
+        return frame.cmd == CMD_READ and frame.address == txn.address and len(frame.data) == txn.length
+    return frame.cmd == CMD_WRITE and frame.address == txn.address
+
+
+class InspireSerialHand(InspireHand):
+    """Inspire RH56 on a serial port. ``InspireSerialHand("/dev/ttyUSB0")``; see docs/inspire.md.
+
+    ``transport`` replaces the pyserial port with any object offering non-blocking ``open/close/write/read``
+    (the emulator's virtual line for virtual-clock tests); ``clock`` is a ``RealClock``/``VirtualClock``.
+    """
+
+    class Settings(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        port: str = Field(description="Serial device, e.g. /dev/ttyUSB0 or the emulator's pty link")
+        hand_id: int = Field(1, ge=1, le=254)
+        baudrate: Literal[115200, 57600, 19200] = 115200
+        reply_timeout_s: float = Field(0.02, gt=0, description="wait beyond the wire time before retrying")
+        max_attempts: int = Field(3, ge=1)
+        max_consecutive_failures: int = Field(6, ge=1, description="failed attempts in a row before error state")
+        reconnect_interval_s: float = Field(0.1, gt=0)
+        reconnect_grace_s: float = Field(2.0, gt=0, description="how long a vanished port may stay gone")
+        startup_timeout_s: float = Field(1.0, gt=0)
+        default_speed: int = Field(1000, ge=0, le=1000, description="SPEED_SET when a command gives no speeds")
+        default_force_g: int = Field(1000, ge=0, le=1000, description="FORCE_SET when a command gives no forces")
+        feedback: Literal["auto", "block", "split"] = Field(
+            "auto", description="block: one read across 1546-1623; split: two reads; auto: block, else split")
+        safe_mode: Literal["open", "hold", "zero_torque"] = "open"
+        strict: bool = False
+
+    def __init__(self, port: str, hand_id: int = 1, baudrate: int = 115200, *, reply_timeout_s: float = 0.02,
+                 max_attempts: int = 3, max_consecutive_failures: int = 6, reconnect_interval_s: float = 0.1,
+                 reconnect_grace_s: float = 2.0, startup_timeout_s: float = 1.0, default_speed: int = 1000,
+                 default_force_g: int = 1000, feedback: str = "auto", safe_mode: str = "open",
+                 strict: bool = False, clock=None, transport=None) -> None:
+        if baudrate not in BAUD_RATES:
+            raise ValueError(f"baudrate must be one of {BAUD_RATES} (the hand's BAUD register values), got {baudrate}")
+        super().__init__(hand_id=hand_id, link_name=str(port), reply_timeout_s=reply_timeout_s,
+                         max_attempts=max_attempts, max_consecutive_failures=max_consecutive_failures,
+                         reconnect_interval_s=reconnect_interval_s, reconnect_grace_s=reconnect_grace_s,
+                         startup_timeout_s=startup_timeout_s, default_speed=default_speed,
+                         default_force_g=default_force_g, safe_mode=safe_mode, strict=strict, clock=clock)
+        self.port = port
+        self.baudrate = baudrate
+        if feedback not in ("auto", "block", "split"):
+            raise ValueError(f"feedback must be 'auto', 'block' or 'split', got {feedback!r}")
+        self.feedback = feedback
+        self._block = feedback != "split"
+        self._block_ok = False  # a block read has succeeded at least once
+        self._transport = transport
+
+    def _make_engine(self) -> SerialEngine:
+        transport = self._transport if self._transport is not None else PySerialTransport(self.port, self.baudrate)
+        return SerialEngine(transport, self.hand_id, self.baudrate, self.reply_timeout_s, self.max_attempts, self)
+
+    @property
+    def feedback_layout(self) -> str:
+        """The layout in use: ``"block"`` or ``"split"``."""
+        return "block" if self._block else "split"
+
+    def transaction_done(self, txn, data, accepted, now_ns) -> None:
+        if txn.purpose == "feedback_block":
+            self._block_ok = True
+        super().transaction_done(txn, data, accepted, now_ns)
+
+    def transaction_failed(self, txn, reason, now_ns) -> None:
+        super().transaction_failed(txn, reason, now_ns)
+        if txn.purpose == "feedback_block" and self.feedback == "auto" and not self._block_ok:
+            self._block = False
+            self.count_fault("feedback_block_unsupported",
+                             f"{self._name()}: the hand does not answer a read across 1546-1623; "
+                             "using two feedback reads per state from now on")
+
+    def _feedback_reads(self) -> list[Transaction]:
+        if self._block:
+            return [Transaction.read(R.ANGLE_ACT.address, R.FEEDBACK_BLOCK_END - R.ANGLE_ACT.address,
+                                     purpose="feedback_block", completes_state=True)]
+        return [
+            Transaction.read(R.ANGLE_ACT.address, R.ANGLE_ACT.size, purpose="angle_act"),
+            Transaction.read(R.FEEDBACK_BLOCK_START, R.FEEDBACK_BLOCK_END - R.FEEDBACK_BLOCK_START,
+                             purpose="feedback", completes_state=True),
+        ]
+
+    def feedback_wire_bytes(self) -> int:
+        """Bytes one feedback cycle puts on the wire (requests + replies)."""
+        return sum(wire_bytes(t) for t in self._feedback_reads())
+
+    def wire_limited_rate_hz(self) -> float:
+        """Complete states per second the wire allows for the feedback cycle at this baud rate."""
+        return self.baudrate / BITS_PER_BYTE / self.feedback_wire_bytes()

@@ -1,0 +1,49 @@
+"""Both Inspire RH56 drivers through their firmware emulator: serial over a pty, CAN over a virtual bus.
+
+The emulator runs in its own thread (it is not a control process); ``advance(s)`` lets real time pass while
+polling the driver, the way a control loop would.
+"""
+from __future__ import annotations
+
+import itertools
+import time
+
+from teleimpedance.drivers.inspire import InspireCanHand, InspireSerialHand
+from teleimpedance.hal_sim.inspire_emulator import InspireEmulator, KinematicBackend
+
+from .harness import Subject
+
+_channels = itertools.count()
+
+
+def _advance_for(hand):
+    def advance(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            if hand.state in ("inactive", "active"):
+                hand.poll()
+            if time.monotonic() >= end:
+                return
+            time.sleep(0.0005)
+
+    return advance
+
+
+def serial_subject() -> Subject:
+    emu = InspireEmulator(backend=KinematicBackend())
+    path = emu.serve_pty()
+    emu.start()
+    hand = InspireSerialHand(path)
+    return Subject(hand, _advance_for(hand), emu.close)
+
+
+def can_subject() -> Subject:
+    channel = f"inspire-contract-{next(_channels)}"
+    emu = InspireEmulator(backend=KinematicBackend())
+    emu.serve_can(channel, interface="virtual")
+    emu.start()
+    hand = InspireCanHand(channel, interface="virtual")
+    return Subject(hand, _advance_for(hand), emu.close)
+
+
+HAND = [("inspire-serial", serial_subject), ("inspire-can", can_subject)]

@@ -1,0 +1,173 @@
+"""InspireCanHand against the emulated firmware on a python-can virtual bus, on a virtual clock.
+
+The emulator's CAN face is polled in the test's own thread (the virtual bus delivers frames at once), so runs
+are deterministic: the clock's sleeps and every loop tick also service the emulator.
+"""
+from __future__ import annotations
+
+import itertools
+from types import SimpleNamespace
+
+import can
+import numpy as np
+import pytest
+
+from teleimpedance.drivers.inspire import InspireCanHand
+from teleimpedance.drivers.inspire import registers as R
+from teleimpedance.hal_sim.inspire_emulator import CanEndpoint, Faults, InspireFirmware, KinematicBackend, VirtualObject
+from teleimpedance.runtime.clock import VirtualClock
+from teleimpedance.runtime.hal import DeviceUnavailable, HandCommand, create
+
+MS = 1_000_000
+_channels = itertools.count()
+
+
+class ServicedClock(VirtualClock):
+    """A virtual clock whose sleeps let the emulator answer (start-up loops sleep on the driver's clock)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.endpoint: CanEndpoint | None = None
+
+    def sleep_until(self, deadline_ns: int) -> None:
+        super().sleep_until(deadline_ns)
+        if self.endpoint is not None:
+            self.endpoint.poll(self.now_ns())
+
+
+class Sniffer:
+    """A third node on the bus that records every frame (requests and replies)."""
+
+    def __init__(self, channel: str) -> None:
+        self.bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+
+    def frames(self) -> list:
+        out = []
+        while (m := self.bus.recv(timeout=0)) is not None:
+            out.append(m)
+        return out
+
+
+@pytest.fixture
+def can_rig():
+    channel = f"inspire-test-{next(_channels)}"
+    clock = ServicedClock()
+    fw = InspireFirmware(KinematicBackend(VirtualObject(contact_rad=(1.0,) * 5 + (float("nan"),))))
+    faults = Faults(seed=2)
+    endpoint = CanEndpoint(fw, can.Bus(interface="virtual", channel=channel, receive_own_messages=False),
+                           faults=faults)
+    clock.endpoint = endpoint
+    sniffer = Sniffer(channel)
+    hand = InspireCanHand(channel, interface="virtual", clock=clock)
+    r = SimpleNamespace(clock=clock, fw=fw, faults=faults, endpoint=endpoint, sniffer=sniffer, hand=hand,
+                        channel=channel)
+    yield r
+    hand.finalize()
+    endpoint.close()
+    sniffer.bus.shutdown()
+
+
+def run(r, seconds: float, cmd: HandCommand | None = None):
+    state = None
+    for _ in range(int(seconds * 1000)):
+        r.clock.advance(MS)
+        r.endpoint.poll(r.clock.now_ns())
+        state = r.hand.read()
+        if cmd is not None:
+            r.hand.write(cmd)
+    return state
+
+
+def test_start_up_frames_use_29_bit_ids_and_one_dof_per_frame(can_rig):
+    r = can_rig
+    r.hand.configure()
+    frames = r.sniffer.frames()
+    assert all(m.is_extended_id for m in frames)
+    first = frames[0]
+    assert first.arbitration_id == (1 << 26) | (4016 << 14) | 1 and bytes(first.data) == b"\x01"  # CLEAR_ERROR
+    ids = [m.arbitration_id for m in frames]
+    # SPEED_SET and FORCE_SET written per DOF: write flag, address base + 2 i, 2 data bytes each.
+    for base in (1522, 1498):
+        for i in range(6):
+            wid = (1 << 26) | ((base + 2 * i) << 14) | 1
+            writes = [m for m in frames if m.arbitration_id == wid]
+            assert [bytes(m.data) for m in writes] == [b"\xe8\x03", b""]  # request 1000, then the DLC-0 reply
+    # ANGLE_ACT read per DOF: read ANGLE_ACT(0) = 0x01828001 and ANGLE_ACT(3) = 0x01840001 (devices.md §2.6).
+    for rid in (0x01828001, 0x01840001):
+        assert [bytes(m.data) for m in frames if m.arbitration_id == rid][:2] == [b"\x02", b"\xe8\x03"]
+    # STATUS bytes one per frame: read count 1, reply 1 byte = 255 at power-on.
+    status0 = (R.STATUS.address << 14) | 1
+    assert [bytes(m.data) for m in frames if m.arbitration_id == status0][:2] == [b"\x01", b"\xff"]
+    assert 0x01828001 in ids
+    assert r.hand.read().status == ("power_on",) * 6
+
+
+def test_commands_and_state_over_can(can_rig):
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    s = run(r, 0.8, HandCommand(hand.limits.upper.copy(), max_forces=np.full(6, 1.5)))  # thumb contact at 0.69 s
+    np.testing.assert_allclose(s.forces[:5], 1.5, atol=0.03)
+    assert s.status[:5] == ("force_reached",) * 5
+    assert r.fw.get(R.FORCE_SET) == (153,) * 6  # 1.5 N = 152.96 g
+    frames = r.sniffer.frames()
+    angle3 = [m for m in frames if m.arbitration_id == 0x05750001]  # write ANGLE_SET(3)
+    assert angle3 and bytes(angle3[0].data) == b"\x00\x00"  # fully closed = 0 counts
+    n_states = hand.states_completed
+    run(r, 0.1)
+    assert 15 <= hand.states_completed - n_states <= 60  # a 24-frame cycle takes a few 1 ms polls
+
+
+def test_can_registry_and_capabilities():
+    hand = create("hand", "inspire-can", channel="can0", hand_id=5)
+    assert isinstance(hand, InspireCanHand) and (hand.channel, hand.interface, hand.hand_id) == ("can0", "socketcan", 5)
+    assert "torque" not in hand.capabilities
+
+
+def test_can_configure_fails_when_nobody_answers():
+    clock = VirtualClock()
+    hand = InspireCanHand(f"inspire-nobody-{next(_channels)}", interface="virtual", clock=clock)
+    with pytest.raises(DeviceUnavailable, match="does not answer"):
+        hand.configure()
+    assert hand.state == "error"
+    hand.finalize()
+
+
+def test_can_dropped_and_corrupted_replies_are_retried(can_rig):
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    r.faults.drop = 2
+    r.faults.corrupt = 1
+    n0 = hand.states_completed
+    run(r, 0.2)
+    assert hand.faults["timeout"] == 2 and hand.faults["corrupted_reply"] == 1 and hand.faults["retry"] == 3
+    assert hand.state == "active" and hand.states_completed - n0 >= 20
+
+
+def test_can_reply_for_another_hand_id_is_ignored(can_rig):
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    r.faults.foreign = 4
+    run(r, 0.1)
+    assert r.faults.applied["foreign"] == 4
+    # The driver's acceptance filter keeps other hand ids off its queue; nothing was retried or mistaken.
+    assert hand.faults["retry"] == 0 and hand.faults["unexpected_reply"] == 0 and hand.state == "active"
+
+
+def test_can_repeated_timeouts_fail_and_run_the_safe_action(can_rig):
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    run(r, 0.3, HandCommand(hand.limits.upper * 0.5))
+    r.faults.drop = 100_000
+    with pytest.raises(DeviceUnavailable):
+        run(r, 1.0)
+    assert hand.state == "error"
+    r.endpoint.poll(r.clock.now_ns())
+    assert r.fw.get(R.ANGLE_SET) == (1000,) * 6  # the safe "open" command reached the hand unacknowledged
