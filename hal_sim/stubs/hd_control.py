@@ -134,5 +134,8 @@ class HdStubControl:
 
     def close(self) -> None:
         del self.block
-        self._map.close()
+        try:
+            self._map.close()
+        except BufferError:  # a caller still holds a record from the block: the mapping goes with it
+            pass
         self._file.close()
