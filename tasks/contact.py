@@ -16,8 +16,8 @@ What must hold:
   concave one at most two).
 - The hand is in contact while any finger is; hand-level onset / release events (``finger == HAND``) come
   after the finger events of the same sample.
-- ``update`` returns a tuple of :class:`ContactEvent` (the shared empty tuple when nothing happened) and
-  allocates nothing else per sample.
+- ``update`` returns a tuple of :class:`ContactEvent` (the shared empty tuple when nothing happened); its
+  arrays are preallocated (per sample it creates only a view and a five-float list).
 """
 from __future__ import annotations
 

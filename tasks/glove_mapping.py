@@ -11,7 +11,7 @@ What must hold:
   linearly from the glove range [``glove_open_rad``, ``glove_closed_rad``] onto [``lower``, ``upper``] of the hand:
   ``q = lower + (upper − lower) · clip((a − open) / (closed − open), 0, 1)``. The result is always within the
   limits passed at construction.
-- ``update`` returns an internal buffer (overwritten by the next call) and allocates nothing.
+- ``update`` returns an internal buffer (overwritten by the next call); its arrays are preallocated.
 
 Default routing: little ← pinky (both joints), ring ← ring, middle ← middle, index ← index (both joints),
 thumb bend ← thumb distal joint, thumb rotation ← thumb proximal joint. The default glove ranges are typical

@@ -18,9 +18,11 @@ A hand with the ``"torque"`` capability gets torques (and the target as position
 force-limited position equivalent (target angle + FORCE_SET threshold + speed, see
 :mod:`~teleimpedance.tasks.impedance`), with the threshold capped at F_r in adaptive mode.
 
-What must hold: ``update`` does bounded work, allocates only the returned ``HandCommand`` (its arrays are
-internal buffers, overwritten by the next step: copy what you keep) and the event tuple on steps that have
-events; a non-finite target is not used (the previous target is held and ``bad_targets`` counts it).
+What must hold: ``update`` does bounded work; its state arrays are preallocated, and per step it creates only
+the returned ``HandCommand`` (whose arrays are internal buffers, overwritten by the next step: copy what you
+keep), a few short Python lists from ``tolist()``, ``np.interp``'s 6-element result while the DCP runs, and the
+event tuple on steps with events. A non-finite target is not used (the previous target is held and
+``bad_targets`` counts it).
 """
 from __future__ import annotations
 

@@ -18,7 +18,7 @@ What must hold:
   the same K_s (τ = F·r = K_s·ε); free-space motion ends at q_d in both. The transient differs (the device's
   speed-limited position loop instead of a spring-damper), and a device that stops at its threshold does not
   back off if the force later exceeds it; that is the documented limit of the equivalence.
-- Every function writes into ``out`` buffers when given and never allocates in the loop path.
+- Every function writes into ``out`` (and ``scratch``) buffers when given, so the loop path allocates no arrays.
 """
 from __future__ import annotations
 
