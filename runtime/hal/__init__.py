@@ -1,5 +1,8 @@
 """HAL contracts: device kinds, lifecycle, typed errors, readings and commands, and the driver registry.
 
+Readings and commands are slotted dataclasses, not frozen ones (a frozen dataclass costs about three times as
+much to build, which matters at 1 kHz): treat them as immutable by convention.
+
 Everything a driver, fake or task needs is importable from here::
 
     from teleimpedance.runtime.hal import create, HandCommand, DeviceNotActive

@@ -22,7 +22,7 @@ from .errors import CommandRejected
 from .lifecycle import Device
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ArmState:
     position: np.ndarray  # m, (3,)
     rotation: np.ndarray  # (3, 3)
@@ -32,7 +32,7 @@ class ArmState:
     flags: int = 0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ArmCommand:
     position: np.ndarray  # m, (3,)
     rotation: np.ndarray | None = None  # (3, 3); None keeps the current orientation target

@@ -21,7 +21,7 @@ from . import flags as F
 from .lifecycle import Device
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class EmgBlock:
     samples: np.ndarray  # (n, channels) float64
     stamps_ns: np.ndarray  # (n,) int64

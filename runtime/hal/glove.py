@@ -37,7 +37,7 @@ class Vibration:
     duration_s: float  # > 0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class GloveState:
     flexion: np.ndarray  # rad, (5, joints_per_finger)
     abduction: np.ndarray  # rad, (5,)
@@ -45,7 +45,7 @@ class GloveState:
     flags: int = 0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class GloveCommand:
     force_feedback: np.ndarray  # (5,) 0..1, thumb → pinky
     vibration: Mapping[str, Vibration] = field(default_factory=dict)

@@ -39,7 +39,7 @@ class JointLimits(NamedTuple):
     upper: np.ndarray
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class HandState:
     positions: np.ndarray  # rad, (6,)
     velocities: np.ndarray  # rad/s, (6,)
@@ -49,7 +49,7 @@ class HandState:
     status: tuple[str, ...] = ()  # optional per-DOF device status words ("force_reached", ...)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class HandCommand:
     positions: np.ndarray  # rad, (6,)
     max_forces: np.ndarray | None = None  # N, force threshold per DOF (force-limited position mode)

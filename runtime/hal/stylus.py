@@ -20,7 +20,7 @@ from .errors import CommandRejected
 from .lifecycle import Device
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class StylusState:
     position: np.ndarray  # m, (3,)
     rotation: np.ndarray  # (3, 3)
