@@ -89,5 +89,5 @@ def _run(args) -> int:
                      f"paper mean / ours: {paper.get('mean_ratio', float('nan')):.1f}×; "
                      f"lost {result['lost']}. RTT includes the wait for the daemon's next control tick.")
     table.caption_justify = "left"
-    Console().print(table)
+    Console(width=None if sys.stdout.isatty() else 110).print(table)
     return 0 if result["received"] else 1
