@@ -12,13 +12,16 @@ Wire limit = baud / 10 / (request + reply bytes of one feedback cycle). Measured
 delivered by ``read()``. Both feedback layouts are run, each driven two ways, side by side in one run:
 - by a 1 kHz control loop (RealClock, absolute deadlines; one ``read()`` per tick): the real use;
 - by a 10 kHz poll loop: what the pipeline achieves when a reply is noticed within 0.1 ms.
-The driver only moves on when it is polled, so at 1 kHz each transaction waits 0.5 ms on average for the
-next tick after its reply: two transactions per state (the default layout) cost ~1 ms per 7.6 ms cycle.
+The driver only moves on when it is polled, so each transaction ends at the first poll after its reply:
+the *poll-bound* limit is 1 / sum_i(ceil(t_i / P) * P) for transactions of wire time t_i polled every P
+(printed too). At 1 kHz both layouts round up to 9 ms per state (split: 3 + 6 ticks; block: 9 ticks), so
+the block layout (8.25 ms of wire) can reach at most 91.7 % of its wire limit and the split layout 84.8 %.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing as mp
 import os
 import tempfile
@@ -79,6 +82,10 @@ def measure(link: str, block: bool, poll_hz: int, seconds: float) -> dict:
         "faults": faults,
     }
     result["ratio"] = result["measured_hz"] / result["wire_limit_hz"]
+    byte_s = 10 / hand.baudrate
+    ticks = sum(math.ceil(n * byte_s * poll_hz - 1e-9) for n in hand.feedback_transaction_bytes())
+    result["poll_bound_hz"] = poll_hz / ticks
+    result["ratio_to_poll_bound"] = result["measured_hz"] / result["poll_bound_hz"]
     hand.finalize()
     return result
 
@@ -116,12 +123,13 @@ def main() -> int:
     table = Table(title=f"Inspire serial state rate vs wire limit (115200 baud, emulator paced at 10 bits/byte, "
                         f"turnaround {args.turnaround * 1e3:.1f} ms)")
     for col in ("feedback", "polled at", "bytes/state", "wire limit Hz", "measured Hz", "ratio",
-                "interval p50/p99 ms", "read() p50/p99/max µs", "faults"):
+                "poll-bound Hz", "vs poll-bound", "interval p50/p99 ms", "read() p50/p99/max µs", "faults"):
         table.add_column(col)
     for r in results:
         ok = "green" if r["ratio"] >= TARGET else "yellow"
         table.add_row(r["layout"], f"{r['poll_hz']} Hz", str(r["bytes_per_state"]), f"{r['wire_limit_hz']:.1f}",
                       f"{r['measured_hz']:.1f}", f"[{ok}]{r['ratio'] * 100:.1f} %[/{ok}]",
+                      f"{r['poll_bound_hz']:.1f}", f"{r['ratio_to_poll_bound'] * 100:.1f} %",
                       f"{r['state_interval_ms_p50']:.2f} / {r['state_interval_ms_p99']:.2f}",
                       f"{r['read_us_p50']:.0f} / {r['read_us_p99']:.0f} / {r['read_us_max']:.0f}",
                       ", ".join(f"{k}={v}" for k, v in r["faults"].items()) or "none")

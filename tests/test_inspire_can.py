@@ -171,3 +171,16 @@ def test_can_repeated_timeouts_fail_and_run_the_safe_action(can_rig):
     assert hand.state == "error"
     r.endpoint.poll(r.clock.now_ns())
     assert r.fw.get(R.ANGLE_SET) == (1000,) * 6  # the safe "open" command reached the hand unacknowledged
+
+
+def test_can_bus_that_goes_down_is_reopened(can_rig):
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    hand._engine.bus.shutdown()  # the interface went away underneath the driver (fault injection)
+    run(r, 0.3)
+    assert hand.faults["port_lost"] == 1 and hand.faults["reconnected"] == 1
+    n0 = hand.states_completed
+    run(r, 0.1)
+    assert hand.states_completed - n0 >= 10 and hand.state == "active"

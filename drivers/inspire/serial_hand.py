@@ -294,9 +294,13 @@ class InspireSerialHand(InspireHand):
                              purpose="feedback", completes_state=True),
         ]
 
+    def feedback_transaction_bytes(self) -> list[int]:
+        """Wire bytes (request + reply) of each transaction of one feedback cycle."""
+        return [wire_bytes(t) for t in self._feedback_reads()]
+
     def feedback_wire_bytes(self) -> int:
         """Bytes one feedback cycle puts on the wire (requests + replies)."""
-        return sum(wire_bytes(t) for t in self._feedback_reads())
+        return sum(self.feedback_transaction_bytes())
 
     def wire_limited_rate_hz(self) -> float:
         """Complete states per second the wire allows for the feedback cycle at this baud rate."""
