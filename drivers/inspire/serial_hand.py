@@ -5,15 +5,16 @@ non-blocking write, collects reply bytes with non-blocking reads whenever the dr
 an attempt ``reply_timeout_s`` after the request and reply could have crossed the wire at the configured
 baud rate (10 bits per byte). No thread, no blocking call on the control loop's path.
 
-Feedback cycle (two reads, 88 bytes on the wire, 7.6 ms at 115200 baud)::
+Feedback cycle, ``feedback="split"`` (two reads, 88 bytes on the wire, 7.6 ms at 115200 baud)::
 
     read ANGLE_ACT            1546, 12 bytes   request 9 + reply 20
     read FORCE_ACT..TEMP      1582, 42 bytes   request 9 + reply 50  (FORCE_ACT, CURRENT, ERROR, STATUS, TEMP)
 
 The 24 bytes between them (1558–1581) are not documented. ``feedback="block"`` reads ANGLE_ACT..TEMP
 (1546–1623, 78 bytes) in one transaction instead: one request, one turnaround and one poll per state instead
-of two (95 bytes, 8.2 ms at 115200 baud; on the real hand, whose turnaround is ~4 ms per transaction, that
-is the bigger win). Whether every firmware answers a read across the gap is unverified, so the default
+of two (95 bytes, 8.2 ms at 115200 baud). The driver moves on only when polled, so at 1 kHz every transaction
+ends on a tick: block reaches ~91 % of its wire limit there, split ~85 % (benchmarks/bench_inspire_serial.py);
+on the real hand, whose turnaround is ~4 ms per transaction, one transaction per state matters even more. Whether every firmware answers a read across the gap is unverified, so the default
 ``feedback="auto"`` starts with the block read and falls back to the two reads for good (counted as
 ``feedback_block_unsupported``) if the block read fails on every attempt before it ever succeeded.
 """
