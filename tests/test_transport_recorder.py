@@ -64,7 +64,7 @@ def test_every_stream_is_written_with_a_schema(rig, tmp_path, encoding):
     rec = Recorder(f.session, sink, rig="rec")  # on the follower's session: sees both sides (local + link)
     sent = publish_all(m, f)
     f.outlet("state").send_raw(b"not a state")  # invalid: counted, not written
-    deadline = time.monotonic() + 3
+    deadline = time.monotonic() + 2
     while time.monotonic() < deadline and rec.received < 16:
         rec.drain()
         time.sleep(0.01)
