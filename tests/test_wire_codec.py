@@ -64,7 +64,7 @@ def test_sizes_are_the_documented_ones():
     assert wire.HEADER_SIZE == 24
     assert {wire.MsgType(t).name: s for t, s in wire.SIZES.items()} == {
         "HAND_COMMAND": 132, "HAND_STATE": 272, "FEEDBACK": 192, "EMG_STIFFNESS": 64, "STATUS": 88,
-        "PING": 24, "PONG": 56}
+        "PING": 24, "PONG": 56, "ARM_COMMAND": 136, "ARM_STATE": 228}
 
 
 @pytest.mark.parametrize("payload, reason", [

@@ -20,6 +20,10 @@ class FollowerConfig(EndpointConfig):
                               description="zenoh endpoints the follower listens on.")
     connect: list[str] = Field(default_factory=list, description="zenoh endpoints the follower connects to.")
     hand: str = Field("hand", description="Name of the hand in [devices].")
+    device: Literal["hand", "arm"] = Field(
+        "hand", description="What the follower drives: the hand named by `hand`, or the tele-impedance arm named by "
+                            "`arm` (docs/teleimpedance.md).")
+    arm: str = Field("arm", description="Name of the arm in [devices] (when device = \"arm\").")
     command_timeout_periods: float = Field(
         4.0, gt=0, description="Watchdog: commands older than this many command periods put the hand in its safe state.")
     command_timeout_ms: float = Field(0.0, ge=0, description="Watchdog timeout in ms; 0 = use command_timeout_periods.")
@@ -46,6 +50,28 @@ class MasterConfig(EndpointConfig):
     connect: list[str] = Field(default_factory=lambda: [FOLLOWER_ENDPOINT],
                                description="zenoh endpoints of the follower.")
     glove: str = Field("glove", description="Name of the data glove in [devices].")
+    device: Literal["hand", "arm"] = Field(
+        "hand", description="What the master commands: the hand (glove → hand commands) or the arm (EMG + stylus → "
+                            "arm commands: EMG tele-impedance, docs/teleimpedance.md).")
+    emg: str = Field("emg", description="Name of the EMG sensor in [devices] (when device = \"arm\").")
+    stylus: str = Field("stylus", description="Name of the haptic stylus in [devices] (when device = \"arm\").")
+    emg_calibration: str = Field(
+        "", description="Luo calibration JSON written by `teleimpedance calibrate emg --out` (relative to the rig "
+                        "file); empty = uncalibrated (ū relative to the int8 full scale).")
+    arm_scale: float = Field(2.0, gt=0, description="Workspace mapping: arm metres per stylus metre.")
+    arm_axes: list[str] = Field(
+        default_factory=lambda: ["-z", "-x", "+y"],
+        description="Workspace mapping: the stylus axis (signed) that drives arm x, y, z.")
+    arm_offset_m: list[float] = Field(
+        default_factory=lambda: [0.45, 0.0, 0.10], description="Arm target when the stylus is at its origin, m.")
+    arm_stiffness_n_per_m: list[float] = Field(
+        default_factory=lambda: [150.0, 1500.0],
+        description="Arm translational stiffness at the operator's lowest and highest ā, N/m.")
+    arm_rot_stiffness: list[float] = Field(
+        default_factory=lambda: [5.0, 30.0],
+        description="Arm rotational stiffness at the lowest and highest ā, N·m/rad.")
+    arm_feedback_gain: float = Field(0.1, ge=0, description="Stylus force per unit of arm external force.")
+    arm_feedback_max_n: float = Field(3.0, gt=0, description="Stylus feedback force limit (norm), N.")
     control_mode: Literal["position", "fixed", "adaptive"] = Field(
         "adaptive", description="Follower control: position, fixed-gain impedance, or FL-DCP adaptive impedance.")
     glove_window: int = Field(5, ge=1, le=200, description="Sliding-mean window of the glove filter, samples.")

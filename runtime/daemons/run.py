@@ -31,42 +31,62 @@ def run_daemon(role: str, rig_path: str, *, duration_s: float | None = None, jso
     base_dir = Path(rig_path).resolve().parent
     out = StatusWriter()
     section = rig.follower if role == "follower" else rig.master
+    arm_mode = section.device == "arm"  # EMG tele-impedance of the arm (docs/teleimpedance.md)
+    devices = []
     try:
-        if role == "follower":
-            device = make_device(rig, rig.follower.hand, "hand", "follower")
+        if role == "follower" and arm_mode:
+            devices.append(make_device(rig, rig.follower.arm, "arm", "follower"))
+        elif role == "follower":
+            devices.append(make_device(rig, rig.follower.hand, "hand", "follower"))
+        elif arm_mode:
+            devices.append(make_device(rig, rig.master.emg, "emg", "master"))
+            devices.append(make_device(rig, rig.master.stylus, "stylus", "master"))
         else:
-            device = make_device(rig, rig.master.glove, "glove", "master")
+            devices.append(make_device(rig, rig.master.glove, "glove", "master"))
     except DaemonError as exc:
         print(f"teleimpedance {role}: {exc}", file=sys.stderr)
+        for dev in devices:
+            dev.finalize()
         return 1
+    device = devices[0]
     try:
         transport = Transport(rig.transport, rig.rig.name, role, section, base_dir=base_dir).open()
     except (TransportError, ValueError) as exc:
         print(f"teleimpedance {role}: {exc}", file=sys.stderr)
-        device.finalize()
+        for dev in devices:
+            dev.finalize()
         return 1
     status = 0
     daemon = scheduler = None
     rt_steps = []
     try:
         scheduler, rt_steps = build_scheduler(rig, name=role, apply_rt_setup=not no_rt)
-        if role == "follower":
+        if role == "follower" and arm_mode:
+            from .arm_follower import ArmFollowerDaemon
+
+            daemon = ArmFollowerDaemon(rig, device, transport, out=out, json_status=json_status)
+        elif role == "follower":
             from .follower import FollowerDaemon
 
             daemon = FollowerDaemon(rig, device, transport, out=out, json_status=json_status)
+        elif arm_mode:
+            from .arm_master import ArmMasterDaemon
+
+            daemon = ArmMasterDaemon(rig, devices[0], devices[1], transport, out=out, json_status=json_status,
+                                     base_dir=base_dir)
         else:
             from .master import MasterDaemon
 
             limits = (rig.master.hand_lower_rad, rig.master.hand_upper_rad)
             daemon = MasterDaemon(rig, device, limits, transport, out=out, json_status=json_status)
         daemon.attach(scheduler)
-        for hook in lockstep_hooks([device]):
+        for hook in lockstep_hooks(devices):
             scheduler.add_hook(hook)
         install_stop_signals(scheduler)
         if json_status:
-            out.event("started", role=role, rig=rig.rig.name, pid=os.getpid(), source=transport.source,
-                      listen=section.listen, connect=section.connect, rate_hz=scheduler.rate_hz,
-                      rt=[s.line() for s in rt_steps], t_ns=time.monotonic_ns())
+            out.event("started", role=role, device=section.device, rig=rig.rig.name, pid=os.getpid(),
+                      source=transport.source, listen=section.listen, connect=section.connect,
+                      rate_hz=scheduler.rate_hz, rt=[s.line() for s in rt_steps], t_ns=time.monotonic_ns())
         else:
             out.line(f"{role} {rig.rig.name}: listening on {', '.join(section.listen) or '-'}, connecting to "
                      f"{', '.join(section.connect) or '-'}, loop {scheduler.rate_hz:g} Hz (Ctrl-C stops)")
@@ -83,7 +103,8 @@ def run_daemon(role: str, rig_path: str, *, duration_s: float | None = None, jso
             daemon.shutdown()
             time.sleep(0.02)  # let the last state leave before the session closes
         else:
-            device.finalize()
+            for dev in devices:
+                dev.finalize()
         transport.close()
     if daemon is None or scheduler is None:
         return status

@@ -35,6 +35,8 @@ class MsgType(IntEnum):
     STATUS = 5
     PING = 6
     PONG = 7
+    ARM_COMMAND = 8
+    ARM_STATE = 9
 
 
 class ControlMode(IntEnum):
@@ -71,6 +73,9 @@ class Role(IntEnum):
 HAS_MAX_FORCES = 1 << 0
 HAS_TORQUES = 1 << 1
 HAS_SPEEDS = 1 << 2
+# Validity bits of an arm command's optional fields.
+HAS_ROTATION = 1 << 0
+HAS_DAMPING = 1 << 1
 
 
 class Header(NamedTuple):
@@ -213,6 +218,40 @@ LAYOUTS: dict[int, Layout] = {
             Field("ping_seq", "Q", 1, "", "the ping's seq"),
             Field("ping_send_ns", "Q", 1, "ns", "t0: the ping's send_ns (pinger clock)"),
             Field("ping_recv_ns", "Q", 1, "ns", "t1: when the responder took the ping (responder clock)"),
+        )),
+        Layout(MsgType.ARM_COMMAND, "arm_command", (
+            Field("source_ns", "Q", 1, "ns", "master CLOCK_MONOTONIC of the stylus reading this command comes from"),
+            Field("valid", "B", 1, "", "bit 0 rotation, bit 1 damping are valid"),
+            Field("reserved", "3s", 1, "", "0"),
+            Field("activation", "f", 1, "", "operator stiffness ā the stiffness was mapped from (for records)"),
+            Field("position", "f", 3, "m", "end-effector target x, y, z in the arm's base frame"),
+            Field("rotation", "f", 9, "", "target orientation, 3 x 3 row-major (valid bit 0; else keep)"),
+            Field("stiffness", "f", 6, "N/m, N·m/rad", "Cartesian stiffness diagonal x, y, z, rx, ry, rz"),
+            Field("damping", "f", 6, "N·s/m, N·m·s/rad", "Cartesian damping diagonal (valid bit 1; else 2 sqrt(K))"),
+        )),
+        Layout(MsgType.ARM_STATE, "arm_state", (
+            Field("stamp_ns", "Q", 1, "ns", "follower CLOCK_MONOTONIC of the arm reading"),
+            Field("cmd_seq", "Q", 1, "", "seq of the newest applied arm command (0 = none yet)"),
+            Field("cmd_source_ns", "Q", 1, "ns", "that command's source_ns, echoed (master clock)"),
+            Field("cmd_recv_ns", "Q", 1, "ns", "follower clock when that command was taken from the ring"),
+            Field("cmd_applied_ns", "Q", 1, "ns", "follower clock when the arm write for it returned"),
+            Field("mode_since_ns", "Q", 1, "ns", "follower clock of the last change of mode"),
+            Field("mode", "B", 1, "", "FollowerMode: 0 active, 1 safe, 2 error"),
+            Field("safe_reason", "B", 1, "", "SafeReason, as in hand_state"),
+            Field("reserved", "H", 1, "", "0"),
+            Field("arm_flags", "I", 1, "", "HAL reading flags (1 clamped, 2 nonfinite, 4 saturated, 8 stale)"),
+            Field("position", "f", 3, "m", "measured end-effector position, base frame"),
+            Field("rotation", "f", 9, "", "measured end-effector orientation, 3 x 3 row-major"),
+            Field("velocity", "f", 6, "m/s, rad/s", "end-effector twist, linear then angular"),
+            Field("wrench", "f", 6, "N, N·m", "measured external wrench at the end effector (environment on arm)"),
+            Field("stiffness", "f", 6, "N/m, N·m/rad", "Cartesian stiffness in force now (safe stiffness when safe)"),
+            Field("saturated_steps", "I", 1, "", "control steps with the joint torques at their limits"),
+            Field("commands_received", "I", 1, "", "arm commands decoded"),
+            Field("commands_bad", "I", 1, "", "payloads dropped on the arm command key"),
+            Field("commands_gaps", "I", 1, "", "commands missing in the sequence"),
+            Field("commands_reordered", "I", 1, "", "commands older than or equal to the newest (dropped)"),
+            Field("watchdog_trips", "I", 1, "", "active → safe transitions"),
+            Field("overruns", "I", 1, "", "control loop overruns"),
         )),
     )
 }
@@ -437,9 +476,91 @@ class PongMsg:
         return cls(ping_source=v[0], ping_seq=v[2], ping_send_ns=v[3], ping_recv_ns=v[4])
 
 
-Message = HandCommandMsg | HandStateMsg | FeedbackMsg | EmgStiffnessMsg | StatusMsg | PingMsg | PongMsg
+@dataclass(slots=True)
+class ArmCommandMsg:
+    """Arm impedance target (tele-impedance): ``runtime.hal.ArmCommand`` on the wire, plus the ā it came from."""
+
+    msg_type: ClassVar[int] = MsgType.ARM_COMMAND
+    position: np.ndarray  # (3,) m
+    stiffness: np.ndarray  # (6,)
+    rotation: np.ndarray | None = None  # (3, 3)
+    damping: np.ndarray | None = None  # (6,)
+    activation: float = 0.0
+    source_ns: int = 0
+
+    def values(self) -> tuple:
+        valid = (self.rotation is not None) * HAS_ROTATION | (self.damping is not None) * HAS_DAMPING
+        return (self.source_ns, valid, b"\0\0\0", float(self.activation), *_f32(self.position, 3),
+                *_f32(self.rotation, 9), *_f32(self.stiffness, 6), *_f32(self.damping, 6))
+
+    @classmethod
+    def from_values(cls, v: tuple) -> "ArmCommandMsg":
+        valid = v[1]
+        a = np.array(v[4:28], dtype=np.float64)
+        return cls(position=a[0:3], rotation=a[3:12].reshape(3, 3) if valid & HAS_ROTATION else None,
+                   stiffness=a[12:18], damping=a[18:24] if valid & HAS_DAMPING else None, activation=v[3],
+                   source_ns=v[0])
+
+    @staticmethod
+    def problem(v: tuple) -> str | None:
+        if not all(map(math.isfinite, v[3:28])):
+            return "non-finite value in an arm command"
+        return None
+
+
+@dataclass(slots=True)
+class ArmStateMsg:
+    msg_type: ClassVar[int] = MsgType.ARM_STATE
+    position: np.ndarray  # (3,)
+    rotation: np.ndarray  # (3, 3)
+    velocity: np.ndarray  # (6,)
+    wrench: np.ndarray  # (6,)
+    stiffness: np.ndarray  # (6,)
+    stamp_ns: int = 0
+    mode: int = FollowerMode.SAFE
+    safe_reason: int = SafeReason.NO_COMMAND_YET
+    arm_flags: int = 0
+    cmd_seq: int = 0
+    cmd_source_ns: int = 0
+    cmd_recv_ns: int = 0
+    cmd_applied_ns: int = 0
+    mode_since_ns: int = 0
+    saturated_steps: int = 0
+    commands_received: int = 0
+    commands_bad: int = 0
+    commands_gaps: int = 0
+    commands_reordered: int = 0
+    watchdog_trips: int = 0
+    overruns: int = 0
+
+    def values(self) -> tuple:
+        u32 = 0xFFFFFFFF
+        return (
+            self.stamp_ns, self.cmd_seq, self.cmd_source_ns, self.cmd_recv_ns, self.cmd_applied_ns,
+            self.mode_since_ns, int(self.mode), int(self.safe_reason), 0, self.arm_flags & u32,
+            *_f32(self.position, 3), *_f32(self.rotation, 9), *_f32(self.velocity, 6), *_f32(self.wrench, 6),
+            *_f32(self.stiffness, 6), self.saturated_steps & u32, self.commands_received & u32,
+            self.commands_bad & u32, self.commands_gaps & u32, self.commands_reordered & u32,
+            self.watchdog_trips & u32, self.overruns & u32,
+        )
+
+    @classmethod
+    def from_values(cls, v: tuple) -> "ArmStateMsg":
+        a = np.array(v[10:40], dtype=np.float64)
+        return cls(
+            stamp_ns=v[0], cmd_seq=v[1], cmd_source_ns=v[2], cmd_recv_ns=v[3], cmd_applied_ns=v[4],
+            mode_since_ns=v[5], mode=v[6], safe_reason=v[7], arm_flags=v[9], position=a[0:3],
+            rotation=a[3:12].reshape(3, 3), velocity=a[12:18], wrench=a[18:24], stiffness=a[24:30],
+            saturated_steps=v[40], commands_received=v[41], commands_bad=v[42], commands_gaps=v[43],
+            commands_reordered=v[44], watchdog_trips=v[45], overruns=v[46],
+        )
+
+
+Message = (HandCommandMsg | HandStateMsg | FeedbackMsg | EmgStiffnessMsg | StatusMsg | PingMsg | PongMsg
+           | ArmCommandMsg | ArmStateMsg)
 MESSAGE_CLASSES: dict[int, type] = {
-    c.msg_type: c for c in (HandCommandMsg, HandStateMsg, FeedbackMsg, EmgStiffnessMsg, StatusMsg, PingMsg, PongMsg)
+    c.msg_type: c for c in (HandCommandMsg, HandStateMsg, FeedbackMsg, EmgStiffnessMsg, StatusMsg, PingMsg, PongMsg,
+                            ArmCommandMsg, ArmStateMsg)
 }
 
 

@@ -1,0 +1,272 @@
+"""The master daemon's arm mode (``[master] device = "arm"``): EMG + stylus → arm commands, arm wrench → stylus.
+
+Tasks, in tick order:
+
+``link`` (every tick)
+    take the follower's ``arm_state`` (newest: its wrench feeds the stylus force feedback; mode changes are
+    reported), answer pings, take pongs of our own pings (clock offset), poll presence.
+``emg`` (``transport.command_rate_hz``)
+    :class:`~teleimpedance.tasks.emg_luo.LuoStiffnessTask`: every EMG sample since the last step through Luo
+    eqs. 1-5 → the operator's stiffness ā (a lost armband holds ā, then ramps it to ``a_min``).
+``teleimpedance`` (``transport.command_rate_hz``)
+    :class:`~teleimpedance.tasks.workspace_mapping.TeleimpedanceMaster`: read the stylus, map its position to
+    the arm target and ā to the arm stiffness, publish ``arm_command`` (and ``emg_stiffness`` for recorders),
+    write the stylus force from the newest arm wrench (zero when the follower's state is older than
+    ``FEEDBACK_MAX_AGE_NS`` or the follower is not active).
+``ping`` / ``status``
+    as the hand master.
+
+What must hold: nothing blocks the loop; a stylus that fails stops the commands (the follower's watchdog then
+makes the arm safe) and the master reports mode ``error``; on stop the stylus gets zero force and both
+devices are finalized. The Luo calibration comes from ``[master] emg_calibration`` (a file written by
+``teleimpedance calibrate emg --out``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleimpedance.tasks.emg_luo import LuoParams, LuoStiffnessTask
+from teleimpedance.tasks.workspace_mapping import ForceFeedback, StiffnessMap, TeleimpedanceMaster, WorkspaceMap
+
+from ..hal.errors import DeviceError
+from ..task import FunctionTask as _Task
+from ..transport import keys, wire
+from ..transport.latency import Pinger, respond, summary_ms
+from .common import DaemonError, Recent, StatusWriter, every, finite_or_none
+
+#: Arm states older than this (master clock, receive time) give no force feedback: better none than stale.
+FEEDBACK_MAX_AGE_NS = 100_000_000
+
+
+def luo_params(cfg, base_dir: Path) -> LuoParams:
+    """Luo parameters from ``[master] emg_calibration`` (the ``luo`` object of the calibration JSON)."""
+    if not cfg.emg_calibration:
+        return LuoParams()
+    path = (Path(base_dir) / cfg.emg_calibration).resolve()
+    try:
+        luo = json.loads(path.read_text())["luo"]
+        return LuoParams(window_k=int(luo["window_k"]), envelope_m=int(luo["envelope_m"]), beta=float(luo["beta"]),
+                         u_scale=float(luo["u_scale"]), rho_min=float(luo["rho_min"]), rho_max=float(luo["rho_max"]))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DaemonError(f"[master] emg_calibration = {cfg.emg_calibration!r}: cannot use {path}: {exc!r}; write "
+                          "one with 'teleimpedance calibrate emg --out FILE' or leave the key empty") from exc
+
+
+class ArmMasterDaemon:
+    def __init__(self, rig, emg, stylus, transport, *, clock=time.monotonic_ns, out: StatusWriter | None = None,
+                 json_status: bool = False, base_dir: str | Path = ".") -> None:
+        self.rig = rig
+        self.cfg = cfg = rig.master
+        self.tc = rig.transport
+        self.emg = emg
+        self.stylus = stylus
+        self.t = transport
+        self.clock = clock
+        self.out = out
+        self.json_status = json_status
+        params = luo_params(cfg, Path(base_dir))
+        self.luo = LuoStiffnessTask(emg, params)
+        try:
+            self.workspace = WorkspaceMap(scale=cfg.arm_scale, axes=tuple(cfg.arm_axes),
+                                          offset=tuple(cfg.arm_offset_m))
+            self.stiffness_map = StiffnessMap(a_min=params.a_min, a_max=params.a_max,
+                                              translational=tuple(cfg.arm_stiffness_n_per_m),
+                                              rotational=tuple(cfg.arm_rot_stiffness))
+        except (ValueError, TypeError) as exc:
+            raise DaemonError(f"[master] arm mapping: {exc}; check arm_axes, arm_offset_m, arm_stiffness_n_per_m, "
+                              "arm_rot_stiffness") from exc
+        self.master = TeleimpedanceMaster(
+            stylus, lambda: self.luo.stiffness, self._send, self._feedback, workspace=self.workspace,
+            stiffness=self.stiffness_map,
+            force_feedback=ForceFeedback(gain=cfg.arm_feedback_gain, max_force=cfg.arm_feedback_max_n))
+        t = transport
+        self.cmd_out = t.outlet("arm_command")
+        self.emg_out = t.outlet("emg_stiffness")
+        self.ping_out = t.outlet("ping")
+        self.pong_out = t.outlet("pong")
+        self.status_out = t.outlet("status")
+        self.state_in = t.inlet("arm_state", "follower")
+        self.ping_in = t.inlet("ping", "*", key=f"{keys.PREFIX}/{t.rig}/*/ping")
+        self.pong_in = t.inlet("pong", "follower")
+        t.announce()
+        self.presence = t.presence()
+        self.pinger = Pinger(t.source)
+        self.mode = "running"
+        self.error = ""
+        self.follower_state: wire.ArmStateMsg | None = None
+        self.follower_state_recv_ns = 0
+        self.follower_mode: int | None = None
+        self.stylus_errors = 0
+        self._stylus_stamp = 0
+        self.rtt_recent = Recent(256)
+        self.scheduler = None
+        self.periods = Recent(1000)
+        self.work = Recent(1000)
+        self._tick_start = 0
+
+    def attach(self, scheduler) -> None:
+        self.scheduler = scheduler
+        base = scheduler.rate_hz
+        rate = every(base, self.tc.command_rate_hz, "transport.command_rate_hz")
+        scheduler.add_task(_Task("link", self.link_step))
+        scheduler.add_task(self.luo, rate)
+        scheduler.add_task(_Task("teleimpedance", self.teleimpedance_step), rate)
+        if self.tc.ping_rate_hz > 0:
+            scheduler.add_task(_Task("ping", self.ping_step), every(base, self.tc.ping_rate_hz, "transport.ping_rate_hz"))
+        scheduler.add_task(_Task("status", self.status_step),
+                           every(base, self.rig.scheduler.status_hz, "scheduler.status_hz"))
+        scheduler.attach_devices([self.stylus, self.emg])
+
+    # ------------------------------------------------------------------ tasks
+    def link_step(self, now: int, period_s: float) -> None:
+        self._tick_start = self.clock()
+        self.periods.add(int(period_s * 1e9))
+        newest = None
+        for r in self.state_in.poll():
+            newest = r
+        if newest is not None:
+            msg = newest.msg
+            self.follower_state, self.follower_state_recv_ns = msg, newest.recv_ns
+            if msg.mode != self.follower_mode:
+                self.follower_mode = msg.mode
+                if self.out is not None:
+                    self.out.event("follower_mode", mode=wire.FollowerMode(msg.mode).name.lower(),
+                                   reason=wire.SafeReason(msg.safe_reason).name.lower(), t_ns=now)
+        for r in self.ping_in.poll():
+            if r.header.source != self.t.source:
+                self.pong_out.send(respond(r.header, r.recv_ns))
+        for r in self.pong_in.poll():
+            rtt = self.pinger.on_pong(r.header, r.msg, r.recv_ns)
+            if rtt is not None:
+                self.rtt_recent.add(rtt)
+                self.state_in.offset_ns = self.pinger.sync.offset_ns
+        for ev in self.presence.poll():
+            if self.out is not None:
+                self.out.event("presence", role=ev.role, present=ev.present, t_ns=now)
+
+    def _send(self, cmd) -> None:
+        a = self.master.a
+        self.cmd_out.send(wire.ArmCommandMsg(position=cmd.position, stiffness=cmd.stiffness, rotation=cmd.rotation,
+                                             damping=cmd.damping, activation=a, source_ns=self._stylus_stamp))
+        self.emg_out.send(wire.EmgStiffnessMsg(activation=a, stiffness=cmd.stiffness, stamp_ns=self._stylus_stamp))
+
+    def _feedback(self) -> np.ndarray | None:
+        fs = self.follower_state
+        if fs is None or fs.mode != wire.FollowerMode.ACTIVE:
+            return None
+        if self.clock() - self.follower_state_recv_ns > FEEDBACK_MAX_AGE_NS:
+            return None
+        return fs.wrench
+
+    def teleimpedance_step(self, now: int, period_s: float) -> None:
+        if self.mode == "error":
+            return  # no commands: the follower's watchdog makes the arm safe
+        self._stylus_stamp = self.clock()
+        try:
+            self.master.step(now, period_s)
+        except DeviceError as exc:
+            self._stylus_failed(str(exc))
+            return
+        self.work.add(self.clock() - self._tick_start)
+
+    def _stylus_failed(self, reason: str) -> None:
+        self.stylus_errors += 1
+        self.error = reason
+        try:
+            self.stylus.fail(reason)  # zero force
+        except Exception:
+            pass
+        self.mode = "error"
+        if self.out is not None:
+            self.out.event("mode", mode="error", reason=reason)
+
+    def ping_step(self, now: int, period_s: float) -> None:
+        self.ping_out.send(wire.PingMsg())
+
+    def status_step(self, now: int, period_s: float) -> None:
+        s = self.status()
+        lat = s["latency"]
+        self.status_out.send(wire.StatusMsg(
+            role=wire.Role.MASTER, mode=0 if self.mode == "running" else 1,
+            peer_present=self.presence.present("follower"), rate_hz=self.scheduler.rate_hz,
+            ticks=self.scheduler.counters.ticks, overruns=self.scheduler.counters.overruns,
+            bad_payloads=self.t.bad_payloads(), period_p50=s["loop"]["period_p50_us"],
+            period_p99=s["loop"]["period_p99_us"], period_max=s["loop"]["period_max_us"],
+            work_p99=s["loop"]["work_p99_us"],
+            rtt_p50=(lat["rtt_p50_ms"] or math.nan) * 1e3, rtt_p99=(lat["rtt_p99_ms"] or math.nan) * 1e3,
+            offset_ns=self.pinger.sync.offset_ns))
+        if self.out is not None:
+            if self.json_status:
+                self.out.event("status", **s)
+            else:
+                self.out.line(self.status_line(s))
+
+    # ------------------------------------------------------------------ reading
+    def status(self) -> dict:
+        c, tick = self.scheduler.counters, self.scheduler.tick_timing
+        p50, p99 = self.periods.percentiles_ns(50, 99)
+        fs, cmd = self.follower_state, self.master.command
+        return {
+            "role": "master", "device": "arm", "rig": self.t.rig, "mode": self.mode, "error": self.error,
+            "follower_present": self.presence.present("follower"),
+            "follower_mode": None if self.follower_mode is None else wire.FollowerMode(self.follower_mode).name.lower(),
+            "t_ns": self.clock(),
+            "emg": {"a": finite_or_none(self.luo.stiffness), "rho": finite_or_none(self.luo.rho),
+                    "state": self.luo.state, "samples": self.luo.stats.samples,
+                    "read_errors": self.luo.stats.read_errors, "losses": self.luo.stats.losses},
+            "command": {"position_m": [round(float(x), 5) for x in cmd.position] if cmd is not None else None,
+                        "stiffness": [round(float(x), 3) for x in cmd.stiffness] if cmd is not None else None},
+            "stylus_force_n": [round(float(x), 4) for x in self.master.stylus_force],
+            "commands_sent": self.cmd_out.sent, "send_failures": sum(o.failed for o in self.t.outlets),
+            "arm_states_received": self.state_in.decoder.decoded,
+            "follower_applied_seq": fs.cmd_seq if fs else 0,
+            "follower_wrench": [round(float(x), 4) for x in fs.wrench] if fs else None,
+            "follower_stiffness": [round(float(x), 3) for x in fs.stiffness] if fs else None,
+            "stylus_errors": self.stylus_errors,
+            "bad_payloads": {i.key: i.dropped for i in self.t.inlets},
+            "latency": {"rtt_p50_ms": finite_or_none(self.rtt_recent.ms(50)),
+                        "rtt_p99_ms": finite_or_none(self.rtt_recent.ms(99)), "pongs": self.pinger.pongs,
+                        "offset_ns": self.pinger.sync.offset_ns},
+            "loop": {"ticks": c.ticks, "overruns": c.overruns, "missed_deadlines": c.missed_deadlines,
+                     "period_p50_us": p50 * 1e-3, "period_p99_us": p99 * 1e-3,
+                     "period_max_us": tick.period.max * 1e-3, "lateness_max_us": tick.lateness.max * 1e-3,
+                     "work_p99_us": self.work.us(99)},
+        }
+
+    def summary(self) -> dict:
+        s = self.status()
+        p = self.pinger
+        s["latency_ms"] = {"rtt": summary_ms(p.rtt), "one_way_forward": summary_ms(p.forward),
+                           "one_way_backward": summary_ms(p.backward), "state_age": summary_ms(self.state_in.age),
+                           "offset_ns": p.sync.offset_ns}
+        return s
+
+    @staticmethod
+    def status_line(s: dict) -> str:
+        lat, emg = s["latency"], s["emg"]
+        rtt = "-" if lat["rtt_p50_ms"] is None else f"{lat['rtt_p50_ms']:.2f}"
+        a = "-" if emg["a"] is None else f"{emg['a']:.3f}"
+        k = s["command"]["stiffness"][0] if s["command"]["stiffness"] else float("nan")
+        f = " ".join(f"{x:.2f}" for x in s["stylus_force_n"])
+        return (f"master {s['rig']} arm {s['mode']} | follower {'up' if s['follower_present'] else 'down'} "
+                f"{s['follower_mode'] or '-'} | ā {a} ({emg['state']}) K {k:.0f} N/m | sent {s['commands_sent']} "
+                f"applied #{s['follower_applied_seq']} | stylus F [{f}] N | rtt p50 {rtt} ms | overruns "
+                f"{s['loop']['overruns']}")
+
+    def shutdown(self) -> None:
+        """Stylus to zero force, both devices deactivated and finalized. Never raises."""
+        for dev in (self.stylus, self.emg):
+            try:
+                if dev.state == "active":
+                    dev.deactivate()
+            except Exception:
+                pass
+            try:
+                dev.finalize()
+            except Exception:
+                pass
