@@ -3,6 +3,7 @@ time, force feedback levels, a hand that fails, and the master turning feedback 
 from __future__ import annotations
 
 import socket
+import time
 
 import numpy as np
 import pytest
@@ -24,6 +25,15 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def wait_linked(*transports, timeout=10.0) -> None:
+    """zenoh connects in the background (and retries): start the scripted time only once the link is up."""
+    end = time.monotonic() + timeout
+    while not all(t.peers() for t in transports):
+        assert time.monotonic() < end, "the zenoh link did not come up"
+        time.sleep(0.01)
+    time.sleep(0.2)  # subscriber declarations cross the link
 
 
 def rig_for(port: int):
@@ -77,6 +87,7 @@ def run_follower(duration_s, safe_mode="hold", **fake_kw):
     sched = Scheduler(1000, RealClock(), gc_policy="normal", name="follower")
     daemon.attach(sched)
     fake = FakeMaster(rig, port, hand, **fake_kw)
+    wait_linked(ft, fake.t)
     sched.add_task(fake)
     sent_log = []
     sched.add_hook(lambda now: sent_log.append((now, daemon.mode, daemon.sent)))
@@ -188,6 +199,7 @@ def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands(
     glove.activate()
     mt = Transport(rig.transport, rig.rig.name, "master", rig.master).open()
     daemon = MasterDaemon(rig, glove, (rig.master.hand_lower_rad, rig.master.hand_upper_rad), mt)
+    wait_linked(mt, fake.t)
     sched = Scheduler(1000, RealClock(), gc_policy="normal", name="master")
     sched.add_task(fake)
     daemon.attach(sched)
@@ -211,4 +223,54 @@ def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands(
     assert cmd.mode == wire.ControlMode.ADAPTIVE_IMPEDANCE and cmd.source_ns > 0
     upper = np.array(rig.master.hand_upper_rad)
     assert np.allclose(cmd.positions[:4], 0.5 * upper[:4], atol=1e-5)  # 1.4 of 2.8 rad → half way
-    assert [r.header.seq for r in fake.got] == list(range(fake.got[0].header.seq, fake.got[-1].header.seq + 1))
+    seqs = [r.header.seq for r in fake.got]
+    assert seqs == sorted(set(seqs))  # in order, no duplicates
+    # DROP congestion control may lose a sample when the machine stalls the sender's zenoh thread; on loopback
+    # that is rare: at least 95 % of the sequence arrives
+    assert len(seqs) >= 0.95 * (seqs[-1] - seqs[0] + 1)
+
+
+def test_a_failing_glove_stops_the_commands():
+    from teleimpedance.runtime.hal.errors import DeviceUnavailable
+
+    port = free_port()
+    rig = rig_for(port)
+    fake = FakeFollower(rig, port)
+    glove = MemoryGlove()
+    glove.configure()
+    glove.activate()
+    real_read = glove._read_raw
+    t_fail = {"at": None}
+
+    def read():
+        if t_fail["at"] is not None:
+            raise DeviceUnavailable("memory glove: unplugged")
+        return real_read()
+
+    glove._read_raw = read
+    mt = Transport(rig.transport, rig.rig.name, "master", rig.master).open()
+    daemon = MasterDaemon(rig, glove, (rig.master.hand_lower_rad, rig.master.hand_upper_rad), mt)
+    wait_linked(mt, fake.t)
+    sched = Scheduler(1000, RealClock(), gc_policy="normal", name="master")
+    sched.add_task(fake)
+    daemon.attach(sched)
+
+    class Unplug:
+        name = "unplug"
+
+        def step(self, now, period_s):
+            if t_fail["at"] is None and len(fake.got) >= 40:
+                t_fail["at"] = now
+
+    sched.add_task(Unplug())
+    try:
+        sched.run(duration_s=0.8)
+    finally:
+        daemon.shutdown()
+        mt.close()
+        fake.t.close()
+    assert daemon.mode == "error" and "unplugged" in daemon.error and daemon.glove_errors == 1
+    assert glove.faults["device_error"] == 1
+    sent_after = [r for r in fake.got if r.recv_ns > t_fail["at"] + 20 * MS]
+    assert sent_after == []  # no command left after the failure: the follower's watchdog takes over
+    assert 40 <= len(fake.got) <= 45

@@ -28,6 +28,9 @@ def pair():
     tc = TransportConfig()
     f = Transport(tc, "t", "follower", EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"])).open()
     m = Transport(tc, "t", "master", EndpointConfig(connect=[f"tcp/127.0.0.1:{port}"])).open()
+    end = time.monotonic() + 10
+    while not (f.peers() and m.peers()) and time.monotonic() < end:  # zenoh links up in the background
+        time.sleep(0.01)
     yield f, m
     m.close()
     f.close()

@@ -55,6 +55,23 @@ class StatusWriter:
         return self.line(json.dumps({"event": kind, **fields}, default=_json_default))
 
 
+class EventOut:
+    """A daemon's event output: JSON lines with ``json_status``, short readable lines otherwise."""
+
+    def __init__(self, writer: StatusWriter | None, json_status: bool, role: str) -> None:
+        self.writer = writer
+        self.json_status = json_status
+        self.role = role
+
+    def __call__(self, kind: str, text: str, **fields) -> None:
+        if self.writer is None:
+            return
+        if self.json_status:
+            self.writer.event(kind, **fields)
+        else:
+            self.writer.line(f"{self.role}: {text}")
+
+
 def _json_default(value):
     if isinstance(value, (np.integer,)):
         return int(value)

@@ -39,7 +39,7 @@ from ..hal.hand import HandCommand
 from ..transport import keys, wire
 from ..transport.latency import Pinger, respond
 from ..transport.watchdog import CommandWatchdog
-from .common import Recent, StatusWriter, every, finite_or_none
+from .common import EventOut, Recent, StatusWriter, every, finite_or_none
 
 PIPELINE_MODES = {wire.ControlMode.POSITION: "position", wire.ControlMode.FIXED_IMPEDANCE: "fixed",
                   wire.ControlMode.ADAPTIVE_IMPEDANCE: "adaptive"}
@@ -66,6 +66,7 @@ class FollowerDaemon:
         self.clock = clock
         self.out = out
         self.json_status = json_status
+        self.note = EventOut(out, json_status, "follower")
         hand.safe_mode = self.cfg.safe_mode
         self.wd = CommandWatchdog(self.cfg.command_timeout_ns(self.tc), self.cfg.resume_commands)
         self.pipeline = HandPipeline(hand.limits.lower, hand.limits.upper, HandPipelineParams(mode="position"),
@@ -149,8 +150,8 @@ class FollowerDaemon:
                 self.cmd_in.offset_ns = self.pinger.sync.offset_ns
         for ev in self.presence.poll():
             self.presence_events.append((ev.role, ev.present))
-            if self.out is not None:
-                self.out.event("presence", role=ev.role, present=ev.present, t_ns=now)
+            self.note("presence", f"{ev.role} {'appeared' if ev.present else 'disappeared'}", role=ev.role,
+                      present=ev.present, t_ns=now)
             if ev.role == "master" and not ev.present and self.cfg.safe_on_master_gone:
                 wd.force_safe(wire.SafeReason.MASTER_GONE, now)
         if newest is not None:
@@ -171,11 +172,11 @@ class FollowerDaemon:
         self.mode_since_ns = now
         if mode == wire.FollowerMode.SAFE:
             self.safe_command = self.hand.safe_command()  # latched: the hold pose of this moment
-        if self.out is not None:
-            self.out.event("mode", mode=wire.FollowerMode(mode).name.lower(),
-                           reason=wire.SafeReason(self.wd.reason).name.lower(), t_ns=now,
-                           last_command_ns=self.wd.last_recv_ns, timeout_ns=self.wd.timeout_ns,
-                           command_source=self.wd.seq.source)
+        name = wire.FollowerMode(mode).name.lower()
+        reason = wire.SafeReason(self.wd.reason).name.lower() if mode != wire.FollowerMode.ACTIVE else "none"
+        self.note("mode", f"mode {name}" + (f" ({reason})" if mode != wire.FollowerMode.ACTIVE else ""),
+                  mode=name, reason=reason, t_ns=now, last_command_ns=self.wd.last_recv_ns,
+                  timeout_ns=self.wd.timeout_ns, command_source=self.wd.seq.source)
 
     def hand_step(self, now: int, period_s: float) -> None:
         if self.mode == wire.FollowerMode.ERROR:

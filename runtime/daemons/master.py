@@ -31,7 +31,7 @@ from ..hal.glove import VIBRATION_LOCATIONS, GloveCommand, Vibration
 from ..timing import TimingStat
 from ..transport import keys, wire
 from ..transport.latency import EndToEnd, Pinger, respond, summary_ms
-from .common import Recent, StatusWriter, every, finite_or_none
+from .common import EventOut, Recent, StatusWriter, every, finite_or_none
 from .follower import _Task
 
 CONTROL_MODES = {"position": wire.ControlMode.POSITION, "fixed": wire.ControlMode.FIXED_IMPEDANCE,
@@ -49,6 +49,7 @@ class MasterDaemon:
         self.clock = clock
         self.out = out
         self.json_status = json_status
+        self.note = EventOut(out, json_status, "master")
         self.control_mode = CONTROL_MODES[self.cfg.control_mode]
         lower, upper = hand_limits
         self.mapper = GloveMapper(lower, upper, GloveMappingParams(
@@ -113,9 +114,8 @@ class MasterDaemon:
                     self.glove_to_applied.add(v)
             if msg.mode != self.follower_mode or msg.safe_reason != self.follower_reason:
                 self.follower_mode, self.follower_reason = msg.mode, msg.safe_reason
-                if self.out is not None:
-                    self.out.event("follower_mode", mode=wire.FollowerMode(msg.mode).name.lower(),
-                                   reason=wire.SafeReason(msg.safe_reason).name.lower(), t_ns=now)
+                mode, reason = wire.FollowerMode(msg.mode).name.lower(), wire.SafeReason(msg.safe_reason).name.lower()
+                self.note("follower_mode", f"follower is {mode} ({reason})", mode=mode, reason=reason, t_ns=now)
         newest = None
         for r in self.feedback_in.poll():
             newest = r
@@ -130,8 +130,8 @@ class MasterDaemon:
                 self.rtt_recent.add(rtt)
                 self.state_in.offset_ns = self.feedback_in.offset_ns = self.pinger.sync.offset_ns
         for ev in self.presence.poll():
-            if self.out is not None:
-                self.out.event("presence", role=ev.role, present=ev.present, t_ns=now)
+            self.note("presence", f"{ev.role} {'appeared' if ev.present else 'disappeared'}", role=ev.role,
+                      present=ev.present, t_ns=now)
 
     def _apply_feedback(self, fb: wire.FeedbackMsg, offset: int) -> None:
         self.feedback = fb
@@ -165,8 +165,8 @@ class MasterDaemon:
         except Exception:
             pass
         self.mode = "error"
-        if self.out is not None:
-            self.out.event("mode", mode="error", reason=reason)
+        self.note("mode", f"glove failed, commands stopped: {reason}", mode="error", reason=reason,
+                  t_ns=self.clock())
 
     def glove_step(self, now: int, period_s: float) -> None:
         if self.mode == "error":
