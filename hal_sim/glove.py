@@ -60,6 +60,7 @@ class SimGlove(DataGlove):
         log_size: int = Field(1_000_000, gt=0)
         strict: bool = False
         profile: Any = None  # a GraspProfile, or a table of its fields (rig file)
+        repeat_s: float | None = Field(None, gt=0)  # start the next trial every repeat_s (None: one trial)
         clock: Any = None  # anything with now_ns()
 
     def __init__(
@@ -72,6 +73,7 @@ class SimGlove(DataGlove):
         log_size: int = 1_000_000,
         strict: bool = False,
         profile: GraspProfile | dict | None = None,
+        repeat_s: float | None = None,
         clock=None,
     ) -> None:
         if isinstance(profile, dict):  # pydantic dumps the dataclass to a dict; a rig file gives a table
@@ -90,6 +92,7 @@ class SimGlove(DataGlove):
         self.seed = int(seed)
         self.profile = profile if profile is not None else GraspProfile()
         self.rate_hz = float(rate_hz)
+        self.repeat_ns = None if repeat_s is None else int(repeat_s * 1e9)
         self.operator = ScriptedOperator(self.profile, seed=self.seed, trial=int(trial))
         self.trial_start_ns = 0
         self._last_sample = -1
@@ -119,6 +122,10 @@ class SimGlove(DataGlove):
 
     def _read_raw(self) -> GloveState:
         now = self.clock.now_ns()
+        if self.repeat_ns is not None and now - self.trial_start_ns >= self.repeat_ns:
+            start = self.trial_start_ns + (now - self.trial_start_ns) // self.repeat_ns * self.repeat_ns
+            self.start_trial(self.trial + 1)
+            self.trial_start_ns = start  # on the repeat grid, not "now": trials stay repeat_s apart
         elapsed = max(now - self.trial_start_ns, 0)
         if self.rate_hz > 0:
             sample = int(elapsed * self.rate_hz // 1e9)

@@ -25,6 +25,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from teleimpedance.hal_sim.objects import check_object_name
+from teleimpedance.hal_sim.world.object_sequence import ObjectSequence
 from teleimpedance.hal_sim.world import SimWorld
 from teleimpedance.runtime.hal import DeviceFault, DexterousHand, HandCommand, HandState, JointLimits
 
@@ -178,6 +179,8 @@ class SimHand(DexterousHand):
 
         model_config = ConfigDict(arbitrary_types_allowed=True, extra="forbid")
         object: str | None = None  # one of teleimpedance.hal_sim.objects.OBJECT_NAMES, or none
+        #: grasp these objects one after another (swapped after each release; see world/object_sequence.py)
+        objects: list[str] | None = None
         timestep: float = Field(0.001, gt=0, le=0.01)  # physics step, s
         realtime: bool = False  # follow the real clock instead of lockstep
         max_torque: float | list[float] | None = None  # N*m, at most the model's motor limits
@@ -196,10 +199,20 @@ class SimHand(DexterousHand):
                 check_object_name(v)
             return v
 
+        @field_validator("objects")
+        @classmethod
+        def _known_objects(cls, v):
+            for name in v or ():
+                check_object_name(name)
+            if v is not None and not v:
+                raise ValueError("objects must name at least one object")
+            return v
+
     def __init__(
         self,
         object: str | None = None,
         *,
+        objects: list[str] | None = None,
         timestep: float = 0.001,
         realtime: bool = False,
         max_torque=None,
@@ -211,6 +224,10 @@ class SimHand(DexterousHand):
         world: SimWorld | None = None,
         clock=None,
     ) -> None:
+        if objects:
+            if object is not None and object != objects[0]:
+                raise ValueError(f"object {object!r} conflicts with objects[0] {objects[0]!r}; give one of them")
+            object = objects[0]
         if world is None:
             world = SimWorld(object, timestep=timestep, realtime=realtime, clock=clock)
         elif object is not None and object != world.object:
@@ -236,6 +253,13 @@ class SimHand(DexterousHand):
         self._rng = np.random.default_rng(seed)
         self._divergences = world.divergences
         self.firmware: Firmware | None = None
+        self.object_sequence = ObjectSequence(list(objects)) if objects else None
+        if self.object_sequence is not None:
+            world.add_controller(self.object_sequence)
+
+    def report(self) -> dict:
+        """What a daemon adds to its summary: the grasp episodes of an object sequence (empty without one)."""
+        return {"object_sequence": self.object_sequence.report()} if self.object_sequence is not None else {}
 
     # --------------------------------------------------------------- physics
     def true_forces(self) -> np.ndarray:

@@ -90,6 +90,23 @@ def load_model(object_name: str | None) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(compose_xml(object_name), assets)
 
 
+_MATERIALS: dict[str, dict] = {}
+
+
+def _material(name: str) -> dict:
+    """The wall parameters compiled from ``object_<name>.xml`` (cached: one compilation per object)."""
+    if name not in _MATERIALS:
+        m = load_model(name)
+        j = m.joint("index_wall").id
+        g = m.geom("index_wall").id
+        _MATERIALS[name] = {
+            "stiffness": float(m.jnt_stiffness[j]), "range": m.jnt_range[j].copy(),
+            "damping": float(m.dof_damping[m.jnt_dofadr[j]]), "friction": m.geom_friction[g].copy(),
+            "rgba": m.geom_rgba[g].copy(),
+        }
+    return _MATERIALS[name]
+
+
 class SimWorld:
     """A MuJoCo model + data with a step counter, controllers, and read-outs of the true physical state."""
 
@@ -238,6 +255,29 @@ class SimWorld:
         if self.object is None:
             return np.zeros(len(FINGERTIPS))
         return np.maximum(-self.data.sensordata[self._wall_adr], 0.0)
+
+    def set_object(self, name: str) -> None:
+        """Swap the object's material in place (stiffness, damping, travel, friction, colour) and relax its walls.
+
+        Every object shares the wall geometry, so a swap needs no recompilation: the wall joints and geoms take
+        the parameters compiled from ``object_<name>.xml``. Only a world built with an object can swap.
+        """
+        if self.object is None:
+            raise ValueError("this world has no object; build it with SimWorld(object=...) to swap objects")
+        check_object_name(name)
+        params = _material(name)
+        m, d = self.model, self.data
+        for j in self._wall_joints:
+            m.jnt_stiffness[j] = params["stiffness"]
+            m.jnt_range[j] = params["range"]
+            m.dof_damping[m.jnt_dofadr[j]] = params["damping"]
+            d.qpos[m.jnt_qposadr[j]] = 0.0
+            d.qvel[m.jnt_dofadr[j]] = 0.0
+        for g in self._wall_geoms:
+            m.geom_friction[g] = params["friction"]
+            m.geom_rgba[g] = params["rgba"]
+        self.object = name
+        mujoco.mj_forward(m, d)
 
     @property
     def object_stiffness(self) -> float | None:
