@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 SUB_BITS = 8
 SUB_COUNT = 1 << SUB_BITS  # 256 sub-buckets per power of two
 LINEAR_LIMIT = 2 * SUB_COUNT  # values below 512 ns get one bucket each
@@ -107,35 +109,35 @@ class TimingStat:
     def snapshot(self) -> StatSnapshot:
         buckets = self.buckets[:]  # atomic under the GIL
         n, total, total_sq, lo, hi = self.count, self.total, self.total_sq, self.min, self.max
-        n_hist = sum(buckets)
+        n_hist = sum(buckets)  # the bucket copy may hold a sample or two fewer/more than the counters
         if n == 0 or n_hist == 0:
             return StatSnapshot(0, 0.0, 0.0, 0, 0, 0.0, 0.0, 0.0, self.negative)
         mean = total / n
         var = max(total_sq / n - mean * mean, 0.0)
-        return StatSnapshot(
-            count=n, mean=mean, std=math.sqrt(var), min=lo, max=hi,
-            p50=_percentile(buckets, n_hist, 0.50, lo, hi),
-            p99=_percentile(buckets, n_hist, 0.99, lo, hi),
-            p999=_percentile(buckets, n_hist, 0.999, lo, hi),
-            negative=self.negative,
-        )
+        cum = np.cumsum(np.array(buckets, dtype=np.int64))
+        p50, p99, p999 = (_percentile(cum, n_hist, q, lo, hi) for q in (0.50, 0.99, 0.999))
+        return StatSnapshot(count=n, mean=mean, std=math.sqrt(var), min=lo, max=hi, p50=p50, p99=p99, p999=p999,
+                            negative=self.negative)
+
+    def histogram(self) -> list[tuple[int, int, int]]:
+        """Non-empty buckets as ``(low_ns, high_ns, count)``, ascending (for plots and summaries)."""
+        buckets = self.buckets[:]
+        return [(*bucket_bounds(i), c) for i, c in enumerate(buckets) if c]
 
     def percentile(self, q: float) -> float:
-        buckets = self.buckets[:]
-        n = sum(buckets)
-        return _percentile(buckets, n, q, self.min, self.max) if n else 0.0
+        cum = np.cumsum(np.array(self.buckets[:], dtype=np.int64))
+        return _percentile(cum, int(cum[-1]), q, self.min, self.max) if cum[-1] else 0.0
 
 
-def _percentile(buckets: list[int], n: int, q: float, lo: int, hi: int) -> float:
+def _percentile(cum: np.ndarray, n: int, q: float, lo: int, hi: int) -> float:
+    """Percentile ``q`` from the cumulative bucket counts ``cum``."""
     rank = max(1, math.ceil(q * n))
-    cum = 0
-    for i, c in enumerate(buckets):
-        cum += c
-        if cum >= rank:
-            low, high = bucket_bounds(i)
-            mid = low if high - low == 1 else (low + high - 1) / 2
-            return float(min(max(mid, lo), hi))
-    return float(hi)
+    i = int(np.searchsorted(cum, rank))  # first bucket whose cumulative count reaches rank
+    if i >= len(cum):
+        return float(hi)
+    low, high = bucket_bounds(i)
+    mid = low if high - low == 1 else (low + high - 1) / 2
+    return float(min(max(mid, lo), hi))
 
 
 class TaskTiming:

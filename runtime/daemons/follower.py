@@ -350,6 +350,9 @@ class FollowerDaemon:
         s["latency_ms"] = {"rtt": summary_ms(p.rtt), "one_way_forward": summary_ms(p.forward),
                            "one_way_backward": summary_ms(p.backward), "command_age": summary_ms(self.cmd_in.age),
                            "offset_ns": p.sync.offset_ns}
+        report = getattr(self.hand, "report", None)  # device-specific results, e.g. a sim's grasp episodes
+        if callable(report):
+            s["device_report"] = report()
         return s
 
     @staticmethod

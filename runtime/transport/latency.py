@@ -105,7 +105,8 @@ def summary_ms(stat: TimingStat) -> dict[str, float | int | None]:
         return {"count": 0, "p50": None, "p99": None, "max": None, "mean": None}
     f = 1e-6
     return {"count": snap.count, "p50": snap.p50 * f, "p99": snap.p99 * f, "max": snap.max * f,
-            "mean": snap.mean * f, "negative": snap.negative}
+            "mean": snap.mean * f, "negative": snap.negative,
+            "histogram_ms": [[lo * f, hi * f, c] for lo, hi, c in stat.histogram()]}
 
 
 class EndToEnd:
