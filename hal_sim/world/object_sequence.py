@@ -7,7 +7,7 @@ swap always happens with the hand off the object, whatever the operator's timing
 need no shared clock. The list is cycled.
 
 What must hold: :attr:`episodes` holds one :class:`GraspEpisode` per grasp with the object, its contact start and
-end (world time, ns) and the *stabilised* force: the median over the episode's samples after the first
+end (ns on the devices' clock: CLOCK_MONOTONIC in real-time mode, simulated time in lockstep) and the *stabilised* force: the median over the episode's samples after the first
 ``settle_s`` of contact of the mean force of the fingertips in contact (each above ``contact_n``).
 """
 from __future__ import annotations
@@ -53,7 +53,8 @@ class ObjectSequence:
 
     def before_step(self, world) -> None:
         forces = world.fingertip_forces()
-        now = world.now_ns()
+        # The devices' clock: wall time in real-time mode (so episodes line up with hand-state stamps), else sim time.
+        now = world.clock.now_ns() if world.realtime else world.now_ns()
         touching = forces > self.contact_n
         settle_steps = int(self.settle_s / world.timestep)
         if self._current is None:
