@@ -33,9 +33,10 @@
            FRICTIONLOSS 0: the firmware controller models stiction-free motion. -->
       <joint type="hinge" axis="0 1 0" armature="2e-4" damping="0.01" limited="true"/>
       <!-- Hand geoms: rigid plastic shells. FRICTION 0.3 is below every object's, and MuJoCo takes the larger
-           of the two, so the object's material decides; SOLREF/SOLIMP match the objects' stiff contacts. -->
+           of the two, so the object's material decides; SOLREF/SOLIMP match the objects' stiff contacts
+           (time constant 4 ms: at 2 ms a sliding fingertip chatters on the wall). -->
       <geom type="capsule" contype="2" conaffinity="1" condim="3" friction="0.3 0.005 0.0001"
-            solref="0.002 1" solimp="0.95 0.99 0.001" density="1100" rgba="0.82 0.82 0.85 1"/>
+            solref="0.004 1" solimp="0.95 0.99 0.001" density="1100" rgba="0.82 0.82 0.85 1"/>
       <site type="box" group="3" rgba="1 0.3 0.3 0.3"/>
       <default class="finger_proximal">
         <!-- FINGER_PHALANX_RANGE = 157.7 / 2 deg -->

@@ -5,15 +5,16 @@
   TRAVEL    0.002 m: how far a wall can be pressed in before it bottoms out (then it is rigid).
   FRICTION  0.4: sliding friction coefficient against the fingertip.
   Every object shares the wall geometry of object_fixture.xml. Walls are light plates (WALL_MASS 0.05 kg,
-  gravity-compensated so the spring is not preloaded) with stiff contacts (time constant 2 ms, impedance
-  0.95..0.99), so the measured stiffness is the spring's, not the contact's.
+  gravity-compensated so the spring is not preloaded) with stiff contacts (time constant 4 ms = 4 physics
+  steps, impedance 0.95..0.99), so the measured stiffness is the spring's, not the contact's. At 2 ms (MuJoCo's
+  minimum for a 1 ms step) a fingertip sliding on the wall chatters: it loses and regains contact every few ms.
 -->
 <mujoco model="object_metal_bottle">
   <default>
     <default class="object_wall">
       <joint type="slide" axis="0 0 1" stiffness="25000" damping="50" range="-0.002 0.0005" limited="true"/>
       <geom type="box" pos="0 0 -0.004" mass="0.05" contype="1" conaffinity="2" condim="3"
-            friction="0.4 0.005 0.0001" solref="0.002 1" solimp="0.95 0.99 0.001" rgba="0.70 0.72 0.75 1"/>
+            friction="0.4 0.005 0.0001" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.70 0.72 0.75 1"/>
       <default class="object_look">
         <geom contype="0" conaffinity="0" mass="0" rgba="0.70 0.72 0.75 1" group="1"/>
       </default>
