@@ -25,8 +25,9 @@ from typing import Callable
 
 class DaemonProcess:
     def __init__(self, role: str, rig_path: str, *, duration_s: float | None = None, extra_args: list[str] = (),
-                 env: dict | None = None, python: str = sys.executable) -> None:
+                 env: dict | None = None, python: str = sys.executable, own_session: bool = False) -> None:
         self.role = role
+        self.own_session = own_session  # True: a terminal's Ctrl-C reaches only the supervisor, which stops us
         self.cmd = [python, "-m", "teleimpedance.runtime.cli", role, "--rig", str(rig_path), "--json", *extra_args]
         if duration_s is not None:
             self.cmd += ["--duration", str(duration_s)]
@@ -42,7 +43,7 @@ class DaemonProcess:
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> "DaemonProcess":
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=self.env,
-                                     text=True, bufsize=1)
+                                     text=True, bufsize=1, start_new_session=self.own_session)
         for stream, fn in ((self.proc.stdout, self._on_stdout), (self.proc.stderr, self.stderr_tail.append)):
             th = threading.Thread(target=self._pump, args=(stream, fn), daemon=True)
             th.start()

@@ -1,0 +1,110 @@
+"""The demo's live view: what both daemons report, refreshed about twice a second.
+
+On a terminal it is a rich table redrawn in place; otherwise (CI logs, pipes) one plain line per refresh, so
+logs stay readable. Rates are computed from counter deltas between two status events.
+"""
+from __future__ import annotations
+
+import time
+
+from rich.table import Table
+
+FINGERS = ("little", "ring", "middle", "index", "thumb")
+
+
+class Rates:
+    """Per-second rates of monotonically growing counters, between successive updates."""
+
+    def __init__(self) -> None:
+        self._last: dict[str, tuple[float, float]] = {}
+        self.values: dict[str, float] = {}
+
+    def update(self, name: str, value: float | None, t: float) -> float | None:
+        if value is None:
+            return None
+        prev = self._last.get(name)
+        self._last[name] = (t, value)
+        if prev is not None and t > prev[0]:
+            self.values[name] = (value - prev[1]) / (t - prev[0])
+        return self.values.get(name)
+
+
+def _ms(v) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
+class LiveView:
+    def __init__(self) -> None:
+        self.rates = Rates()
+        self.events: list[str] = []
+        self._seen_pulses = 0
+        self._seen_onsets = 0
+
+    def note(self, line: str) -> None:
+        self.events.append(line)
+        del self.events[:-6]
+
+    def observe(self, follower: dict | None, master: dict | None) -> None:
+        """Turn counter changes into event lines (contacts, vibration pulses)."""
+        if master:
+            pulses = master.get("vibration_pulses", 0) or 0
+            if pulses > self._seen_pulses:
+                self.note(f"vibration pulse on the glove (total {pulses})")
+                self._seen_pulses = pulses
+        if follower:
+            onsets = (follower.get("hand") or {}).get("contact_onsets", follower.get("vibration_pulses", 0)) or 0
+            if onsets > self._seen_onsets:
+                self.note(f"contact onset on the follower (total {onsets})")
+                self._seen_onsets = onsets
+
+    def _figures(self, follower: dict | None, master: dict | None) -> dict:
+        t = time.monotonic()
+        f = follower or {}
+        m = master or {}
+        return {
+            "follower_mode": f.get("mode", "-"),
+            "reason": f.get("reason", ""),
+            "cmd_rate": self.rates.update("cmds", (f.get("commands") or {}).get("received"), t),
+            "sent_rate": self.rates.update("sent", m.get("commands_sent"), t),
+            "loop_rate": self.rates.update("ticks", (f.get("loop") or {}).get("ticks"), t),
+            "rtt": (f.get("latency") or {}).get("rtt_p50_ms"),
+            "age": (f.get("latency") or {}).get("command_age_p50_ms"),
+            "g2a": (m.get("latency") or {}).get("glove_to_applied_p50_ms"),
+            "c2v": (m.get("latency") or {}).get("contact_to_vibration_p50_ms"),
+            "forces": (f.get("hand") or {}).get("forces_n") or [0.0] * 6,
+            "contact": (f.get("hand") or {}).get("contact"),
+            "F_r": (f.get("hand") or {}).get("F_r"),
+            "K_r": (f.get("hand") or {}).get("K_r"),
+            "pulses": m.get("vibration_pulses", 0),
+            "overruns": (f.get("loop") or {}).get("overruns", 0),
+        }
+
+    def line(self, follower: dict | None, master: dict | None, elapsed: float) -> str:
+        x = self._figures(follower, master)
+        forces = " ".join(f"{v:.2f}" for v in x["forces"][:5])
+        rate = "-" if x["cmd_rate"] is None else f"{x['cmd_rate']:.0f}"
+        loop = "-" if x["loop_rate"] is None else f"{x['loop_rate']:.0f}"
+        return (f"[{elapsed:5.1f} s] follower {x['follower_mode']} | loop {loop} Hz | cmds {rate}/s | rtt p50 "
+                f"{_ms(x['rtt'])} ms | glove→applied p50 {_ms(x['g2a'])} ms | F [{forces}] N | "
+                f"F_r {_ms(x['F_r'])} K_r {_ms(x['K_r'])} | vibration pulses {x['pulses']}")
+
+    def table(self, follower: dict | None, master: dict | None, elapsed: float) -> Table:
+        x = self._figures(follower, master)
+        loop = "-" if x["loop_rate"] is None else f"{x['loop_rate']:.0f}"
+        sent = "-" if x["sent_rate"] is None else f"{x['sent_rate']:.0f}"
+        received = "-" if x["cmd_rate"] is None else f"{x['cmd_rate']:.0f}"
+        t = Table(title=f"teleimpedance demo — {elapsed:.1f} s", title_justify="left", show_header=False)
+        t.add_column("what", style="bold")
+        t.add_column("value")
+        t.add_row("follower", f"{x['follower_mode']} ({x['reason']}), loop {loop} Hz, overruns {x['overruns']}")
+        t.add_row("commands", f"sent {sent}/s, received {received}/s")
+        t.add_row("latency", f"rtt p50 {_ms(x['rtt'])} ms, command age p50 {_ms(x['age'])} ms, "
+                  f"glove→applied p50 {_ms(x['g2a'])} ms, contact→vibration p50 {_ms(x['c2v'])} ms")
+        for name, force in zip(FINGERS, x["forces"][:5]):
+            bar = "█" * min(int(force * 10), 40)
+            t.add_row(f"F {name}", f"{force:5.2f} N {bar}")
+        t.add_row("identified", f"F_r {_ms(x['F_r'])} N, K_r {_ms(x['K_r'])}")
+        t.add_row("vibration", f"{x['pulses']} pulses on the glove")
+        for line in self.events[-4:]:
+            t.add_row("event", line)
+        return t
