@@ -154,22 +154,26 @@ def write_plots(summary: dict, follower: dict | None, master: dict | None, mcap_
     import matplotlib.pyplot as plt
 
     written = []
+    import numpy as np
+
     fig, ax = plt.subplots(figsize=(8, 4.5))
     plotted = False
+    edges = np.logspace(-2, 2, 61)  # 0.01 .. 100 ms, 15 bins per decade
     for side, name, label in (("master", "one_way_forward", "one-way master→follower"),
                               ("master", "rtt", "round trip (master's pings)"),
                               ("follower", "command_age", "command age on receive")):
         hist = _lat(master if side == "master" else follower, name).get("histogram_ms") or []
         if not hist:
             continue
-        edges = [h[0] for h in hist] + [hist[-1][1]]
-        counts = [h[2] for h in hist]
-        ax.stairs(counts, edges, label=label, linewidth=1.5)
+        mids = np.array([(lo + hi) / 2 for lo, hi, _ in hist])
+        counts = np.array([c for _, _, c in hist], dtype=float)
+        binned, _ = np.histogram(np.clip(mids, edges[0], edges[-1]), bins=edges, weights=counts)
+        ax.stairs(binned / counts.sum(), edges, label=f"{label} (n={int(counts.sum())})", linewidth=1.5)
         plotted = True
     ax.axvline(PAPER_MS["mean"], color="k", linestyle="--", linewidth=1, label="paper mean 4.56 ms")
     ax.set_xscale("log")
     ax.set_xlabel("latency (ms)")
-    ax.set_ylabel("samples per histogram bucket")
+    ax.set_ylabel("fraction of samples")
     ax.set_title("zenoh loopback latency during the demo")
     if plotted:
         ax.legend()
