@@ -18,7 +18,6 @@ from typing import ClassVar
 import numpy as np
 
 from . import arrays
-from .errors import CommandRejected
 from .lifecycle import Device
 
 
@@ -68,10 +67,7 @@ class Arm(Device):
         try:
             sent = self.clip(cmd)
         except arrays.BadValue as exc:
-            message = f"{self._name()}: arm command rejected: {exc}"
-            self.count_fault("command_rejected", message)
-            if self.strict:
-                raise CommandRejected(message) from exc
+            self._reject(exc, "arm command")
             sent = self.safe_command()
         self._send(sent)
         self.last_command = sent

@@ -20,7 +20,6 @@ from typing import ClassVar, Mapping
 import numpy as np
 
 from . import arrays
-from .errors import CommandRejected
 from .lifecycle import Device
 
 FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
@@ -85,10 +84,7 @@ class DataGlove(Device):
         try:
             sent = self.clip(cmd)
         except arrays.BadValue as exc:
-            message = f"{self._name()}: glove command rejected: {exc}"
-            self.count_fault("command_rejected", message)
-            if self.strict:
-                raise CommandRejected(message) from exc
+            self._reject(exc, "glove command")
             sent = self.safe_command()
         self._send(sent)
         self.last_command = sent

@@ -23,7 +23,6 @@ from typing import ClassVar, Literal, NamedTuple
 import numpy as np
 
 from . import arrays
-from .errors import CommandRejected
 from .lifecycle import Device
 
 HAND_JOINT_NAMES: tuple[str, ...] = ("little", "ring", "middle", "index", "thumb_bend", "thumb_rotation")
@@ -124,10 +123,7 @@ class DexterousHand(Device):
         try:
             sent = self.clip(cmd)
         except arrays.BadValue as exc:
-            message = f"{self._name()}: command rejected: {exc}"
-            self.count_fault("command_rejected", message)
-            if self.strict:
-                raise CommandRejected(message) from exc
+            self._reject(exc)
             sent = self._last_sent if self._last_sent is not None else self.safe_command()
         self._send(sent)
         self._last_sent = sent

@@ -21,7 +21,7 @@ from abc import ABC
 from collections import Counter
 from typing import ClassVar, Literal
 
-from .errors import DeviceError, DeviceNotActive, DeviceNotReady, LifecycleError
+from .errors import CommandRejected, DeviceError, DeviceNotActive, DeviceNotReady, LifecycleError
 
 State = Literal["unconfigured", "inactive", "active", "finalized", "error"]
 STATES: tuple[State, ...] = ("unconfigured", "inactive", "active", "finalized", "error")
@@ -93,6 +93,13 @@ class Device(ABC):
         """Count a fault by reason and keep the newest message for reports."""
         self.faults[reason] += 1
         self.last_fault = message
+
+    def _reject(self, exc: Exception, what: str = "command") -> None:
+        """A malformed command: count it; in strict mode raise :class:`CommandRejected` instead of going on."""
+        message = f"{self._name()}: {what} rejected: {exc}"
+        self.count_fault("command_rejected", message)
+        if self.strict:
+            raise CommandRejected(message) from exc
 
     # ------------------------------------------------------------- guards
     def _require_readable(self) -> None:

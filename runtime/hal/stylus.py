@@ -16,7 +16,6 @@ from typing import ClassVar
 import numpy as np
 
 from . import arrays
-from .errors import CommandRejected
 from .lifecycle import Device
 
 
@@ -49,10 +48,7 @@ class HapticStylus(Device):
         try:
             f = arrays.vector(force, 3, "force")
         except arrays.BadValue as exc:
-            message = f"{self._name()}: force rejected: {exc}"
-            self.count_fault("command_rejected", message)
-            if self.strict:
-                raise CommandRejected(message) from exc
+            self._reject(exc, "force")
             f = np.zeros(3)
         norm = float(np.linalg.norm(f))
         if norm > self.max_force:
