@@ -73,6 +73,8 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--fifo", type=int, default=0)
     ap.add_argument("--cpu", type=int, default=-1)
+    ap.add_argument("--spin-us", type=int, default=50,
+                    help="also run the scheduler with this final busy-wait margin (0 = skip that run)")
     ap.add_argument("--naive-seconds", type=float, default=3.0, help="the naive loop drifts; a short run shows it")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -85,14 +87,22 @@ def main() -> int:
         c = run_c_floor(exe, args.hz, args.seconds, args.load_us, args.fifo, args.cpu) if exe else None
         ours = run_scheduler_bench(args.hz, args.seconds, args.load_us, fifo=args.fifo, cpus=cpus)
         ours.pop("snapshot")
+        spin = None
+        if args.spin_us:
+            spin = run_scheduler_bench(args.hz, args.seconds, args.load_us, fifo=args.fifo, cpus=cpus,
+                                       spin_us=args.spin_us)
+            spin.pop("snapshot")
         naive = run_naive(args.hz, args.naive_seconds, args.load_us, args.fifo, cpus)
-        rounds.append({"c_floor": c, "scheduler": ours, "naive": naive})
+        rounds.append({"c_floor": c, "scheduler": ours, "spin": spin, "naive": naive})
         line = (f"round {r + 1}: scheduler p50/p99/p99.9/max {ours['lateness_us']['p50']:.1f}/"
                 f"{ours['lateness_us']['p99']:.1f}/{ours['lateness_us']['p999']:.1f}/{ours['lateness_us']['max']:.1f} µs"
                 f", overhead p50 {ours['overhead_us']['p50']:.1f} µs, drift {ours['drift_ppm']:+.2f} ppm")
         if c:
             line += (f" | C floor p50/p99/p99.9/max {c['lateness_us']['p50']:.1f}/{c['lateness_us']['p99']:.1f}/"
                      f"{c['lateness_us']['p999']:.1f}/{c['lateness_us']['max']:.1f} µs")
+        if spin:
+            line += (f" | spin {args.spin_us} µs p50/p99/max {spin['lateness_us']['p50']:.1f}/"
+                     f"{spin['lateness_us']['p99']:.1f}/{spin['lateness_us']['max']:.1f} µs")
         line += f" | naive drift {naive['drift_ppm']:+.0f} ppm"
         print(line, flush=True)
 
@@ -126,6 +136,19 @@ def main() -> int:
             r["scheduler"]["lateness_us"]["p99"] / r["c_floor"]["lateness_us"]["p99"] for r in rounds)
         summary["ratio_p50_scheduler_over_c"] = med(
             r["scheduler"]["lateness_us"]["p50"] / r["c_floor"]["lateness_us"]["p50"] for r in rounds)
+    if args.spin_us:
+        summary["scheduler_spin"] = {
+            "spin_us": args.spin_us,
+            "lateness_p50_us": med(r["spin"]["lateness_us"]["p50"] for r in rounds),
+            "lateness_p99_us": med(r["spin"]["lateness_us"]["p99"] for r in rounds),
+            "lateness_p999_us": med(r["spin"]["lateness_us"]["p999"] for r in rounds),
+            "lateness_max_us": max(r["spin"]["lateness_us"]["max"] for r in rounds),
+            "overhead_p50_us": med(r["spin"]["overhead_us"]["p50"] for r in rounds),
+            "drift_ppm": med(r["spin"]["drift_ppm"] for r in rounds),
+        }
+        if exe:
+            summary["ratio_p99_spin_over_c"] = med(
+                r["spin"]["lateness_us"]["p99"] / r["c_floor"]["lateness_us"]["p99"] for r in rounds)
     s = summary["scheduler"]
     print(f"\nscheduler: lateness p50 {s['lateness_p50_us']:.1f} µs, p99 {s['lateness_p99_us']:.1f} µs, "
           f"p99.9 {s['lateness_p999_us']:.1f} µs, max {s['lateness_max_us']:.1f} µs; overhead p50 "
@@ -136,6 +159,12 @@ def main() -> int:
               f"p99.9 {cf['lateness_p999_us']:.1f} µs (SCHED_FIFO {'on' if cf['fifo'] else 'off'})")
         print(f"ratio scheduler/C: p99 {summary['ratio_p99_scheduler_over_c']:.2f}x (target <= 1.25), "
               f"p50 {summary['ratio_p50_scheduler_over_c']:.2f}x")
+    if args.spin_us:
+        sp = summary["scheduler_spin"]
+        print(f"scheduler with {args.spin_us} µs final spin: lateness p50 {sp['lateness_p50_us']:.1f} µs, p99 "
+              f"{sp['lateness_p99_us']:.1f} µs, p99.9 {sp['lateness_p999_us']:.1f} µs, max {sp['lateness_max_us']:.1f}"
+              f" µs; drift {sp['drift_ppm']:+.2f} ppm"
+              + (f"; ratio p99 vs C {summary['ratio_p99_spin_over_c']:.2f}x" if exe else ""))
     print(f"naive relative sleep: drift {summary['naive']['drift_ppm']:+.0f} ppm "
           f"(vs {s['drift_ppm']:+.2f} ppm), lateness p50 {summary['naive']['lateness_p50_us']:.0f} µs")
     for line in summary["rt"]:

@@ -44,8 +44,8 @@ class SchedulerConfig(Section):
     clock: Literal["real", "virtual"] = Field(
         "real", description='"real" = CLOCK_MONOTONIC; "virtual" = lockstep simulation as fast as possible.')
     spin_us: int = Field(
-        0, ge=0, le=1000,
-        description="Wake this early and busy-wait to the deadline (0 = off; see docs/scheduler.md for why).")
+        50, ge=0, le=1000,
+        description="Wake this early and busy-wait to the deadline (0 = off); measured in docs/scheduler.md.")
     warn_lateness_us: float = Field(200.0, gt=0, description="Wake-up lateness p99 above this is reported as a warning.")
     warn_execution_us: float = Field(300.0, gt=0, description="Tick execution p99 above this is reported as a warning.")
     status_hz: float = Field(2.0, gt=0, le=50, description="Rate of the status line printed by daemons.")

@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
     s.add_argument("--load-us", type=float, default=200.0, help="work per tick in µs (default 200)")
     s.add_argument("--fifo", type=int, default=0, metavar="PRIO", help="SCHED_FIFO priority 1..99 (default off)")
     s.add_argument("--cpu", type=int, action="append", default=[], help="pin to this CPU (repeatable)")
-    s.add_argument("--spin-us", type=int, default=0, help="final busy-wait margin in µs (default 0 = off)")
+    s.add_argument("--spin-us", type=int, default=50, help="final busy-wait margin in µs (default 50, as rig files; 0 = off)")
     s.add_argument("--gc", choices=["slack", "disabled", "normal"], default="slack", help="GC policy (default slack)")
     s.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     s.set_defaults(func=_scheduler)
