@@ -20,11 +20,14 @@ What must hold: nothing blocks the loop; a stylus that fails stops the commands 
 makes the arm safe) and the master reports mode ``error``; on stop the stylus gets zero force and both
 devices are finalized. The Luo calibration comes from ``[master] emg_calibration`` (a file written by
 ``teleimpedance calibrate emg --out``).
+
+The link, ping, status and stop plumbing is :class:`~.base.MasterBase`'s; this module adds the EMG stiffness,
+the stylus and the workspace mapping. Unlike the hand master's, its events (``presence``, ``follower_mode``,
+``mode``) are JSON lines even without ``--json``.
 """
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -34,10 +37,10 @@ from teleimpedance.tasks.emg_luo import LuoParams, LuoStiffnessTask
 from teleimpedance.tasks.workspace_mapping import ForceFeedback, StiffnessMap, TeleimpedanceMaster, WorkspaceMap
 
 from ..hal.errors import DeviceError
-from ..task import FunctionTask as _Task
-from ..transport import keys, wire
-from ..transport.latency import Pinger, respond, summary_ms
-from .common import DaemonError, Recent, StatusWriter, every, finite_or_none
+from ..task import FunctionTask
+from ..transport import wire
+from .base import MasterBase
+from .common import DaemonError, EventOut, StatusWriter, every, finite_or_none
 
 #: Arm states older than this (master clock, receive time) give no force feedback: better none than stale.
 FEEDBACK_MAX_AGE_NS = 100_000_000
@@ -57,18 +60,14 @@ def luo_params(cfg, base_dir: Path) -> LuoParams:
                           "one with 'teleimpedance calibrate emg --out FILE' or leave the key empty") from exc
 
 
-class ArmMasterDaemon:
+class ArmMasterDaemon(MasterBase):
     def __init__(self, rig, emg, stylus, transport, *, clock=time.monotonic_ns, out: StatusWriter | None = None,
                  json_status: bool = False, base_dir: str | Path = ".") -> None:
-        self.rig = rig
-        self.cfg = cfg = rig.master
-        self.tc = rig.transport
+        super().__init__(rig, [stylus, emg], transport, clock=clock, out=out, json_status=json_status)
+        self.note = EventOut(out, True, self.role)  # the arm daemons' events are JSON lines in either output mode
+        cfg = self.cfg
         self.emg = emg
         self.stylus = stylus
-        self.t = transport
-        self.clock = clock
-        self.out = out
-        self.json_status = json_status
         params = luo_params(cfg, Path(base_dir))
         self.luo = LuoStiffnessTask(emg, params)
         try:
@@ -84,48 +83,23 @@ class ArmMasterDaemon:
             stylus, lambda: self.luo.stiffness, self._send, self._feedback, workspace=self.workspace,
             stiffness=self.stiffness_map,
             force_feedback=ForceFeedback(gain=cfg.arm_feedback_gain, max_force=cfg.arm_feedback_max_n))
-        t = transport
-        self.cmd_out = t.outlet("arm_command")
-        self.emg_out = t.outlet("emg_stiffness")
-        self.ping_out = t.outlet("ping")
-        self.pong_out = t.outlet("pong")
-        self.status_out = t.outlet("status")
-        self.state_in = t.inlet("arm_state", "follower")
-        self.ping_in = t.inlet("ping", "*", key=f"{keys.PREFIX}/{t.rig}/*/ping")
-        self.pong_in = t.inlet("pong", "follower")
-        t.announce()
-        self.presence = t.presence()
-        self.pinger = Pinger(t.source)
-        self.mode = "running"
-        self.error = ""
+        self.cmd_out = transport.outlet("arm_command")
+        self.emg_out = transport.outlet("emg_stiffness")
+        self.state_in = transport.inlet("arm_state", "follower")
+        self._open_link(self.state_in)
         self.follower_state: wire.ArmStateMsg | None = None
         self.follower_state_recv_ns = 0
         self.follower_mode: int | None = None
         self.stylus_errors = 0
         self._stylus_stamp = 0
-        self.rtt_recent = Recent(256)
-        self.scheduler = None
-        self.periods = Recent(1000)
-        self.work = Recent(1000)
-        self._tick_start = 0
 
-    def attach(self, scheduler) -> None:
-        self.scheduler = scheduler
-        base = scheduler.rate_hz
-        rate = every(base, self.tc.command_rate_hz, "transport.command_rate_hz")
-        scheduler.add_task(_Task("link", self.link_step))
-        scheduler.add_task(self.luo, rate)
-        scheduler.add_task(_Task("teleimpedance", self.teleimpedance_step), rate)
-        if self.tc.ping_rate_hz > 0:
-            scheduler.add_task(_Task("ping", self.ping_step), every(base, self.tc.ping_rate_hz, "transport.ping_rate_hz"))
-        scheduler.add_task(_Task("status", self.status_step),
-                           every(base, self.rig.scheduler.status_hz, "scheduler.status_hz"))
-        scheduler.attach_devices([self.stylus, self.emg])
+    def _tasks(self, base_hz: float) -> list:
+        rate = every(base_hz, self.tc.command_rate_hz, "transport.command_rate_hz")
+        return [(self.luo, rate), (FunctionTask("teleimpedance", self.teleimpedance_step), rate)]
 
     # ------------------------------------------------------------------ tasks
     def link_step(self, now: int, period_s: float) -> None:
-        self._tick_start = self.clock()
-        self.periods.add(int(period_s * 1e9))
+        self._begin_tick(period_s)
         newest = None
         for r in self.state_in.poll():
             newest = r
@@ -134,20 +108,9 @@ class ArmMasterDaemon:
             self.follower_state, self.follower_state_recv_ns = msg, newest.recv_ns
             if msg.mode != self.follower_mode:
                 self.follower_mode = msg.mode
-                if self.out is not None:
-                    self.out.event("follower_mode", mode=wire.FollowerMode(msg.mode).name.lower(),
-                                   reason=wire.SafeReason(msg.safe_reason).name.lower(), t_ns=now)
-        for r in self.ping_in.poll():
-            if r.header.source != self.t.source:
-                self.pong_out.send(respond(r.header, r.recv_ns))
-        for r in self.pong_in.poll():
-            rtt = self.pinger.on_pong(r.header, r.msg, r.recv_ns)
-            if rtt is not None:
-                self.rtt_recent.add(rtt)
-                self.state_in.offset_ns = self.pinger.sync.offset_ns
-        for ev in self.presence.poll():
-            if self.out is not None:
-                self.out.event("presence", role=ev.role, present=ev.present, t_ns=now)
+                mode, reason = wire.FollowerMode(msg.mode).name.lower(), wire.SafeReason(msg.safe_reason).name.lower()
+                self.note("follower_mode", f"follower is {mode} ({reason})", mode=mode, reason=reason, t_ns=now)
+        self._serve_link(now)
 
     def _send(self, cmd) -> None:
         a = self.master.a
@@ -172,44 +135,15 @@ class ArmMasterDaemon:
         except DeviceError as exc:
             self._stylus_failed(str(exc))
             return
-        self.work.add(self.clock() - self._tick_start)
+        self._work_done()
 
     def _stylus_failed(self, reason: str) -> None:
         self.stylus_errors += 1
-        self.error = reason
-        try:
-            self.stylus.fail(reason)  # zero force
-        except Exception:
-            pass
-        self.mode = "error"
-        if self.out is not None:
-            self.out.event("mode", mode="error", reason=reason)
-
-    def ping_step(self, now: int, period_s: float) -> None:
-        self.ping_out.send(wire.PingMsg())
-
-    def status_step(self, now: int, period_s: float) -> None:
-        s = self.status()
-        lat = s["latency"]
-        self.status_out.send(wire.StatusMsg(
-            role=wire.Role.MASTER, mode=0 if self.mode == "running" else 1,
-            peer_present=self.presence.present("follower"), rate_hz=self.scheduler.rate_hz,
-            ticks=self.scheduler.counters.ticks, overruns=self.scheduler.counters.overruns,
-            bad_payloads=self.t.bad_payloads(), period_p50=s["loop"]["period_p50_us"],
-            period_p99=s["loop"]["period_p99_us"], period_max=s["loop"]["period_max_us"],
-            work_p99=s["loop"]["work_p99_us"],
-            rtt_p50=(lat["rtt_p50_ms"] or math.nan) * 1e3, rtt_p99=(lat["rtt_p99_ms"] or math.nan) * 1e3,
-            offset_ns=self.pinger.sync.offset_ns))
-        if self.out is not None:
-            if self.json_status:
-                self.out.event("status", **s)
-            else:
-                self.out.line(self.status_line(s))
+        self._stop_commands(self.stylus, reason)  # zero force
+        self.note("mode", f"stylus failed, commands stopped: {reason}", mode="error", reason=reason)
 
     # ------------------------------------------------------------------ reading
     def status(self) -> dict:
-        c, tick = self.scheduler.counters, self.scheduler.tick_timing
-        p50, p99 = self.periods.percentiles_ns(50, 99)
         fs, cmd = self.follower_state, self.master.command
         return {
             "role": "master", "device": "arm", "rig": self.t.rig, "mode": self.mode, "error": self.error,
@@ -222,29 +156,19 @@ class ArmMasterDaemon:
             "command": {"position_m": [round(float(x), 5) for x in cmd.position] if cmd is not None else None,
                         "stiffness": [round(float(x), 3) for x in cmd.stiffness] if cmd is not None else None},
             "stylus_force_n": [round(float(x), 4) for x in self.master.stylus_force],
-            "commands_sent": self.cmd_out.sent, "send_failures": sum(o.failed for o in self.t.outlets),
+            "commands_sent": self.cmd_out.sent, "send_failures": self._send_failures(),
             "arm_states_received": self.state_in.decoder.decoded,
             "follower_applied_seq": fs.cmd_seq if fs else 0,
             "follower_wrench": [round(float(x), 4) for x in fs.wrench] if fs else None,
             "follower_stiffness": [round(float(x), 3) for x in fs.stiffness] if fs else None,
             "stylus_errors": self.stylus_errors,
-            "bad_payloads": {i.key: i.dropped for i in self.t.inlets},
-            "latency": {"rtt_p50_ms": finite_or_none(self.rtt_recent.ms(50)),
-                        "rtt_p99_ms": finite_or_none(self.rtt_recent.ms(99)), "pongs": self.pinger.pongs,
-                        "offset_ns": self.pinger.sync.offset_ns},
-            "loop": {"ticks": c.ticks, "overruns": c.overruns, "missed_deadlines": c.missed_deadlines,
-                     "period_p50_us": p50 * 1e-3, "period_p99_us": p99 * 1e-3,
-                     "period_max_us": tick.period.max * 1e-3, "lateness_max_us": tick.lateness.max * 1e-3,
-                     "work_p99_us": self.work.us(99)},
+            "bad_payloads": self._bad_payloads(),
+            "latency": self._latency_status(),
+            "loop": self._loop_status(),
         }
 
-    def summary(self) -> dict:
-        s = self.status()
-        p = self.pinger
-        s["latency_ms"] = {"rtt": summary_ms(p.rtt), "one_way_forward": summary_ms(p.forward),
-                           "one_way_backward": summary_ms(p.backward), "state_age": summary_ms(self.state_in.age),
-                           "offset_ns": p.sync.offset_ns}
-        return s
+    def _latency_histograms(self) -> dict:
+        return {"state_age": self.state_in.age}
 
     @staticmethod
     def status_line(s: dict) -> str:
@@ -257,16 +181,3 @@ class ArmMasterDaemon:
                 f"{s['follower_mode'] or '-'} | ā {a} ({emg['state']}) K {k:.0f} N/m | sent {s['commands_sent']} "
                 f"applied #{s['follower_applied_seq']} | stylus F [{f}] N | rtt p50 {rtt} ms | overruns "
                 f"{s['loop']['overruns']}")
-
-    def shutdown(self) -> None:
-        """Stylus to zero force, both devices deactivated and finalized. Never raises."""
-        for dev in (self.stylus, self.emg):
-            try:
-                if dev.state == "active":
-                    dev.deactivate()
-            except Exception:
-                pass
-            try:
-                dev.finalize()
-            except Exception:
-                pass

@@ -16,61 +16,45 @@ What must hold: nothing blocks the loop; the first feedback message only sets th
 pulse for events that happened before we listened); a glove that fails stops the commands (the follower's
 watchdog then makes the hand safe) and the master reports mode ``error``; on stop the glove gets its safe
 command (brakes released, no vibration).
+
+The link, ping, status and stop plumbing is :class:`~.base.MasterBase`'s; this module adds the glove, its
+mapping and the end-to-end figures.
 """
 from __future__ import annotations
 
-import math
 import time
-
-import numpy as np
 
 from teleimpedance.tasks.glove_mapping import GloveMapper, GloveMappingParams
 
 from ..hal.errors import DeviceError
 from ..hal.glove import VIBRATION_LOCATIONS, GloveCommand, Vibration
+from ..task import FunctionTask
 from ..timing import TimingStat
-from ..transport import keys, wire
-from ..transport.latency import EndToEnd, Pinger, respond, summary_ms
-from .common import EventOut, Recent, StatusWriter, every, finite_or_none
-from .follower import _Task
+from ..transport import wire
+from ..transport.latency import EndToEnd
+from .base import MasterBase, window_ms
+from .common import Recent, StatusWriter, every, finite_or_none
 
 CONTROL_MODES = {"position": wire.ControlMode.POSITION, "fixed": wire.ControlMode.FIXED_IMPEDANCE,
                  "adaptive": wire.ControlMode.ADAPTIVE_IMPEDANCE}
 
 
-class MasterDaemon:
+class MasterDaemon(MasterBase):
     def __init__(self, rig, glove, hand_limits, transport, *, clock=time.monotonic_ns,
                  out: StatusWriter | None = None, json_status: bool = False) -> None:
-        self.rig = rig
-        self.cfg = rig.master
-        self.tc = rig.transport
+        super().__init__(rig, [glove], transport, clock=clock, out=out, json_status=json_status)
         self.glove = glove
-        self.t = transport
-        self.clock = clock
-        self.out = out
-        self.json_status = json_status
-        self.note = EventOut(out, json_status, "master")
         self.control_mode = CONTROL_MODES[self.cfg.control_mode]
         lower, upper = hand_limits
         self.mapper = GloveMapper(lower, upper, GloveMappingParams(
             window=self.cfg.glove_window, glove_open_rad=tuple(self.cfg.glove_open_rad),
             glove_closed_rad=tuple(self.cfg.glove_closed_rad)))
-        t = transport
-        self.cmd_out = t.outlet("command")
-        self.ping_out = t.outlet("ping")
-        self.pong_out = t.outlet("pong")
-        self.status_out = t.outlet("status")
-        self.state_in = t.inlet("state", "follower")
-        self.feedback_in = t.inlet("feedback", "follower")
-        self.ping_in = t.inlet("ping", "*", key=f"{keys.PREFIX}/{t.rig}/*/ping")
-        self.pong_in = t.inlet("pong", "follower")
-        t.announce()
-        self.presence = t.presence()
-        self.pinger = Pinger(t.source)
+        self.cmd_out = transport.outlet("command")
+        self.state_in = transport.inlet("state", "follower")
+        self.feedback_in = transport.inlet("feedback", "follower")
+        self._open_link(self.state_in, self.feedback_in)
         self.e2e = EndToEnd()
         self.start_ns = clock()
-        self.mode = "running"
-        self.error = ""
         self.follower_mode: int | None = None
         self.follower_reason = 0
         self.follower_state: wire.HandStateMsg | None = None
@@ -79,30 +63,17 @@ class MasterDaemon:
         self.pulses = 0
         self.glove_writes = 0
         self.glove_errors = 0
-        self.rtt_recent = Recent(256)
         self.glove_to_applied = Recent(256)
         self.contact_to_vibration = Recent(64)
         self.state_age = TimingStat("state_age")
-        self.scheduler = None
-        self.periods = Recent(1000)  # link task's measured period, ns
-        self.work = Recent(1000)  # link start → end of the control task, ns
-        self._tick_start = 0
 
-    def attach(self, scheduler) -> None:
-        self.scheduler = scheduler
-        base = scheduler.rate_hz
-        scheduler.add_task(_Task("link", self.link_step))
-        scheduler.add_task(_Task("glove", self.glove_step), every(base, self.tc.command_rate_hz, "transport.command_rate_hz"))
-        if self.tc.ping_rate_hz > 0:
-            scheduler.add_task(_Task("ping", self.ping_step), every(base, self.tc.ping_rate_hz, "transport.ping_rate_hz"))
-        scheduler.add_task(_Task("status", self.status_step),
-                           every(base, self.rig.scheduler.status_hz, "scheduler.status_hz"))
-        scheduler.attach_devices([self.glove])
+    def _tasks(self, base_hz: float) -> list:
+        return [(FunctionTask("glove", self.glove_step),
+                 every(base_hz, self.tc.command_rate_hz, "transport.command_rate_hz"))]
 
     # ------------------------------------------------------------------ tasks
     def link_step(self, now: int, period_s: float) -> None:
-        self._tick_start = self.clock()
-        self.periods.add(int(period_s * 1e9))
+        self._begin_tick(period_s)
         offset = self.pinger.sync.offset_ns  # follower clock − master clock
         for r in self.state_in.poll():
             msg = r.msg
@@ -121,17 +92,7 @@ class MasterDaemon:
             newest = r
         if newest is not None:
             self._apply_feedback(newest.msg, offset)
-        for r in self.ping_in.poll():
-            if r.header.source != self.t.source:
-                self.pong_out.send(respond(r.header, r.recv_ns))
-        for r in self.pong_in.poll():
-            rtt = self.pinger.on_pong(r.header, r.msg, r.recv_ns)
-            if rtt is not None:
-                self.rtt_recent.add(rtt)
-                self.state_in.offset_ns = self.feedback_in.offset_ns = self.pinger.sync.offset_ns
-        for ev in self.presence.poll():
-            self.note("presence", f"{ev.role} {'appeared' if ev.present else 'disappeared'}", role=ev.role,
-                      present=ev.present, t_ns=now)
+        self._serve_link(now)
 
     def _apply_feedback(self, fb: wire.FeedbackMsg, offset: int) -> None:
         self.feedback = fb
@@ -159,12 +120,7 @@ class MasterDaemon:
 
     def _glove_failed(self, reason: str) -> None:
         self.glove_errors += 1
-        self.error = reason
-        try:
-            self.glove.fail(reason)
-        except Exception:
-            pass
-        self.mode = "error"
+        self._stop_commands(self.glove, reason)
         self.note("mode", f"glove failed, commands stopped: {reason}", mode="error", reason=reason,
                   t_ns=self.clock())
 
@@ -178,73 +134,40 @@ class MasterDaemon:
             return
         target = self.mapper.update(g.flexion)
         self.cmd_out.send(wire.HandCommandMsg(positions=target, mode=self.control_mode, source_ns=g.stamp_ns))
-        self.work.add(self.clock() - self._tick_start)
-
-    def ping_step(self, now: int, period_s: float) -> None:
-        self.ping_out.send(wire.PingMsg())
-
-    def status_step(self, now: int, period_s: float) -> None:
-        s = self.status()
-        lat = s["latency"]
-        self.status_out.send(wire.StatusMsg(
-            role=wire.Role.MASTER, mode=0 if self.mode == "running" else 1,
-            peer_present=self.presence.present("follower"), rate_hz=self.scheduler.rate_hz,
-            ticks=self.scheduler.counters.ticks, overruns=self.scheduler.counters.overruns,
-            bad_payloads=self.t.bad_payloads(), period_p50=s["loop"]["period_p50_us"],
-            period_p99=s["loop"]["period_p99_us"], period_max=s["loop"]["period_max_us"],
-            work_p99=s["loop"]["work_p99_us"],
-            rtt_p50=(lat["rtt_p50_ms"] or math.nan) * 1e3, rtt_p99=(lat["rtt_p99_ms"] or math.nan) * 1e3,
-            offset_ns=self.pinger.sync.offset_ns))
-        if self.out is not None:
-            if self.json_status:
-                self.out.event("status", **s)
-            else:
-                self.out.line(self.status_line(s))
+        self._work_done()
 
     # ------------------------------------------------------------------ reading
     def status(self) -> dict:
-        c = self.scheduler.counters
-        tick = self.scheduler.tick_timing
-        p50, p99 = self.periods.percentiles_ns(50, 99)
         fs = self.follower_state
         fb = self.feedback
+        g2a_p50, g2a_p99 = window_ms(self.glove_to_applied, 50, 99)
         return {
             "role": "master", "rig": self.t.rig, "mode": self.mode, "error": self.error,
             "control_mode": self.cfg.control_mode, "follower_present": self.presence.present("follower"),
             "follower_mode": None if self.follower_mode is None else wire.FollowerMode(self.follower_mode).name.lower(),
             "follower_reason": wire.SafeReason(self.follower_reason).name.lower(),
             "t_ns": self.clock(),
-            "commands_sent": self.cmd_out.sent, "send_failures": sum(o.failed for o in self.t.outlets),
+            "commands_sent": self.cmd_out.sent, "send_failures": self._send_failures(),
             "follower_applied_seq": fs.cmd_seq if fs else 0,
             "follower_forces_n": [round(float(x), 4) for x in fs.forces] if fs else None,
             "force_feedback": [round(float(x), 4) for x in fb.force_feedback] if fb else None,
             "feedback_received": self.feedback_in.decoder.decoded, "glove_writes": self.glove_writes,
             "vibration_pulses": self.pulses, "glove_errors": self.glove_errors,
-            "bad_payloads": {i.key: i.dropped for i in self.t.inlets},
-            "latency": {
-                "rtt_p50_ms": finite_or_none(self.rtt_recent.ms(50)), "rtt_p99_ms": finite_or_none(self.rtt_recent.ms(99)),
-                "pongs": self.pinger.pongs, "offset_ns": self.pinger.sync.offset_ns,
-                "glove_to_applied_p50_ms": finite_or_none(self.glove_to_applied.ms(50)),
-                "glove_to_applied_p99_ms": finite_or_none(self.glove_to_applied.ms(99)),
-                "contact_to_vibration_p50_ms": finite_or_none(self.contact_to_vibration.ms(50)),
-            },
-            "loop": {"ticks": c.ticks, "overruns": c.overruns, "missed_deadlines": c.missed_deadlines,
-                     "period_p50_us": p50 * 1e-3, "period_p99_us": p99 * 1e-3,
-                     "period_max_us": tick.period.max * 1e-3, "lateness_max_us": tick.lateness.max * 1e-3,
-                     "work_p99_us": self.work.us(99)},
+            "bad_payloads": self._bad_payloads(),
+            "latency": self._latency_status(
+                glove_to_applied_p50_ms=g2a_p50, glove_to_applied_p99_ms=g2a_p99,
+                contact_to_vibration_p50_ms=window_ms(self.contact_to_vibration, 50)[0]),
+            "loop": self._loop_status(),
         }
+
+    def _latency_histograms(self) -> dict:
+        return {"state_age": self.state_age, "glove_to_applied": self.e2e.glove_to_applied,
+                "contact_to_vibration": self.e2e.contact_to_vibration}
 
     def summary(self) -> dict:
         """Everything for the end-of-run report (histogram percentiles; call off the loop)."""
-        s = self.status()
-        p = self.pinger
-        s["latency_ms"] = {
-            "rtt": summary_ms(p.rtt), "one_way_forward": summary_ms(p.forward),
-            "one_way_backward": summary_ms(p.backward), "state_age": summary_ms(self.state_age),
-            "glove_to_applied": summary_ms(self.e2e.glove_to_applied),
-            "contact_to_vibration": summary_ms(self.e2e.contact_to_vibration),
-            "offset_ns": p.sync.offset_ns, "offset_error_bound_ns": finite_or_none(p.sync.error_bound_ns()),
-        }
+        s = super().summary()
+        s["latency_ms"]["offset_error_bound_ns"] = finite_or_none(self.pinger.sync.error_bound_ns())
         return s
 
     @staticmethod
@@ -261,15 +184,3 @@ class MasterDaemon:
                 f"{s['vibration_pulses']} | rtt p50 {ms(lat['rtt_p50_ms'])} ms, glove→applied p50 "
                 f"{ms(lat['glove_to_applied_p50_ms'])} ms, contact→vib {ms(lat['contact_to_vibration_p50_ms'])} ms"
                 f" | overruns {s['loop']['overruns']}")
-
-    def shutdown(self) -> None:
-        """Glove to its safe command (brakes off, no vibration), deactivated and finalized. Never raises."""
-        try:
-            if self.glove.state == "active":
-                self.glove.deactivate()
-        except Exception:
-            pass
-        try:
-            self.glove.finalize()
-        except Exception:
-            pass
