@@ -1,0 +1,186 @@
+"""The grasp experiment (issue #3 item 5) end to end on the virtual clock: Table 2 orderings, the adaptive force
+ceiling, the stiffness identification on all five objects, and vibration once per contact onset against the
+sim's true fingertip forces.
+
+Few trials and short phases: 2 trials of 4 s per mode and object (contact ~1.2 s, identified ~2.2 s, the
+DCP settled by 3.7 s; the last 0.3 s is the stabilised window). Trials are paired (trial k is the same
+operator draw on every object and in every mode), which is what makes 2 trials enough for the orderings.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from teleimpedance.runtime.experiments.grasp import (
+    ALL_OBJECTS, CEILING_MARGIN_N, F_R_RANGE_N, GRASP_OBJECTS, K_R_RANGE, MODES, Settings, ceiling_excess_N,
+    orderings, run_experiment, trial_setup,
+)
+from teleimpedance.runtime.experiments.grasp_trial import run_trial
+from teleimpedance.tasks.vibrotactile import VibrotactileParams
+
+SETTINGS = Settings(trials=2, duration_s=4.0, stable_s=0.3)
+
+
+@pytest.fixture(scope="module")
+def report():
+    return run_experiment(SETTINGS)
+
+
+def mean(report, mode, obj):
+    return report.grasp[mode][obj]["mean_N"]
+
+
+def test_json_has_exactly_the_documented_shape(report):
+    out = json.loads(json.dumps(report.to_json()))
+    assert set(out) == {"grasp", "identification"}
+    assert set(out["grasp"]) == set(MODES)
+    for mode in MODES:
+        assert set(out["grasp"][mode]) == set(GRASP_OBJECTS)
+        for cell in out["grasp"][mode].values():
+            assert set(cell) == {"mean_N", "std_N"} and cell["mean_N"] > 0 and cell["std_N"] >= 0
+    assert set(out["identification"]) == set(ALL_OBJECTS)
+    for obj, cell in out["identification"].items():
+        assert set(cell) == {"F_r", "K_r", "stiffness_N_per_m"}
+    assert [out["identification"][o]["stiffness_N_per_m"] for o in ALL_OBJECTS] == [250, 800, 2000, 5000, 25000]
+
+
+def test_no_faults_no_divergence_no_bad_targets(report):
+    """Nothing went wrong in any trial. The one counter allowed: hal_sim's joint angles read a fraction of a
+    mrad below the open stop at rest (MuJoCo's soft joint limit), which the HAL clamps, flags and counts."""
+    assert set(report.faults) <= {"hand.reading_repaired"}, report.faults
+
+
+def test_mean_and_std_are_over_the_trials_stabilised_forces(report):
+    for mode in MODES:
+        for obj in GRASP_OBJECTS:
+            f = report.stabilised(mode, obj)
+            assert f.shape == (SETTINGS.trials,)
+            assert mean(report, mode, obj) == pytest.approx(f.mean())
+            assert report.grasp[mode][obj]["std_N"] == pytest.approx(f.std(ddof=1))
+
+
+@pytest.mark.parametrize("obj", GRASP_OBJECTS)
+def test_position_above_fixed_above_adaptive(report, obj):
+    assert mean(report, "position", obj) > mean(report, "fixed", obj) > mean(report, "adaptive", obj)
+    # paired: it holds trial by trial, not only on average
+    assert (report.stabilised("position", obj) > report.stabilised("fixed", obj)).all()
+    assert (report.stabilised("fixed", obj) > report.stabilised("adaptive", obj)).all()
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_force_grows_with_object_stiffness(report, mode):
+    forces = [mean(report, mode, o) for o in GRASP_OBJECTS]
+    assert forces == sorted(forces) and len(set(forces)) == len(forces), forces
+
+
+def test_stabilised_window_is_stable(report):
+    """The stabilised window is late enough: its two halves differ by under 1 % (or 0.01 N), and the DCP has
+    arrived at K_r in every adaptive trial."""
+    for (mode, _), trials in report.trials.items():
+        for r in trials:
+            if mode == "adaptive":
+                k = r.k_s[r.window(SETTINGS.stable_s)]
+                assert np.abs(k - r.K_r).max() <= 0.01 * r.K_r, (r.object, r.trial, k.min(), k.max(), r.K_r)
+            f = r.force[r.window(SETTINGS.stable_s)].mean(axis=1)
+            half = f.size // 2
+            a, b = f[:half].mean(), f[half:].mean()
+            assert abs(a - b) <= max(0.01, 0.01 * a), (r.mode, r.object, r.trial, a, b)
+
+
+def test_adaptive_force_never_exceeds_F_r_plus_margin(report):
+    for obj in GRASP_OBJECTS:
+        for r in report.trials[("adaptive", obj)]:
+            assert r.identification is not None
+            assert F_R_RANGE_N[0] <= r.F_r <= F_R_RANGE_N[1]
+            assert ceiling_excess_N(r) <= CEILING_MARGIN_N, (obj, r.trial, ceiling_excess_N(r))
+            # and the settled force of every finger is at or under F_r itself
+            assert (r.force[r.window(SETTINGS.stable_s)].mean(axis=0) <= r.F_r + 1e-3).all()
+
+
+def test_identification_grows_with_stiffness_in_range_and_metal_at_the_maximum(report):
+    ident = report.identification
+    f_r = [ident[o]["F_r"] for o in ALL_OBJECTS]
+    k_r = [ident[o]["K_r"] for o in ALL_OBJECTS]
+    assert all(a < b for a, b in zip(f_r, f_r[1:])), f_r
+    assert all(a < b for a, b in zip(k_r, k_r[1:])), k_r
+    assert all(F_R_RANGE_N[0] <= v <= F_R_RANGE_N[1] for v in f_r)
+    assert all(K_R_RANGE[0] <= v <= K_R_RANGE[1] for v in k_r)
+    # the metal bottle saturates both fuzzy inputs, so only XL rules fire: exactly the top of both ranges
+    assert f_r[-1] == pytest.approx(F_R_RANGE_N[1], abs=1e-9) and k_r[-1] == pytest.approx(K_R_RANGE[1], abs=1e-9)
+    # the softest is near the bottom: below the middle of both ranges
+    assert f_r[0] < sum(F_R_RANGE_N) / 2 and k_r[0] < sum(K_R_RANGE) / 2
+
+
+def test_orderings_summary_agrees(report):
+    assert all(orderings(report).values()), orderings(report)
+
+
+def _check_vibration_once_per_touch(r, period_s: float) -> int:
+    v = VibrotactileParams()
+    touches = r.touch_onsets(0.15, 0.10, v.holdoff_s)
+    checked = 0
+    for finger in range(5):
+        pulses = r.vibration_times(finger)
+        assert len(pulses) == len(touches[finger]), (r.mode, r.object, r.trial, finger, pulses, touches[finger])
+        for pulse, touch in zip(pulses, touches[finger]):
+            # t is when the loop can first read the state: the pulse goes out in that period or the next
+            assert 0.0 <= pulse - touch <= period_s + 1e-9, (r.mode, r.object, finger, pulse, touch)
+            checked += 1
+    return checked
+
+
+@pytest.mark.parametrize("obj,mode,trial", [("sponge", "position", 0), ("soft_bottle", "adaptive", 1),
+                                            ("hard_bottle", "fixed", 0)])
+def test_vibration_once_per_contact_onset_within_one_period_of_the_true_crossing(report, obj, mode, trial):
+    """End to end: the SimGlove's recorded vibration commands against the true fingertip–wall force summed
+    from MuJoCo's contact list (not the touch sensor the pipeline reads). The sponge in position mode is the
+    bounciest case: its wall plate leaves the fingertip right after impact and comes back within the hold-off."""
+    setup = replace(trial_setup(SETTINGS), duration_s=2.0, force_source="contacts")  # every touch is by 1.4 s
+    r = run_trial(obj, mode, trial, setup)
+    assert _check_vibration_once_per_touch(r, r.period_s) == 5  # every fingertip touched once
+    assert all(loc.endswith("_tip") for _, loc in r.vibrations)
+    # the same trial in the experiment (touch-sensor trace, longer) is identical over the common 2 s: the
+    # touch sensors the experiment records are the contact normal force, and a trial is deterministic
+    same = report.trials[(mode, obj)][trial]
+    np.testing.assert_allclose(same.force[: r.t.size], r.force, atol=1e-9)
+
+
+def test_vibration_in_every_experiment_trial(report):
+    n = sum(_check_vibration_once_per_touch(r, r.period_s) for rs in report.trials.values() for r in rs)
+    assert n == 5 * len(MODES) * len(GRASP_OBJECTS) * SETTINGS.trials
+
+
+def test_settings_are_checked():
+    for bad in (dict(trials=0), dict(stable_s=0.0), dict(duration_s=4.5), dict(duration_s=4.0, stable_s=0.5),
+                dict(modes=("torque",)), dict(glove_rate_hz=60.0)):
+        with pytest.raises(ValueError):
+            Settings(**bad).check()
+    SETTINGS.check()
+    Settings().check()
+
+
+def test_cli_smoke(tmp_path):
+    out = tmp_path / "grasp.json"
+    plots = tmp_path / "plots"
+    proc = subprocess.run(
+        [sys.executable, "-m", "teleimpedance.runtime.cli", "experiment", "grasp", "--trials", "1", "--duration",
+         "4.7", "--modes", "adaptive", "--json", str(out), "--plots", str(plots)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert set(data) == {"grasp", "identification"} and set(data["grasp"]) == {"adaptive"}
+    assert set(data["grasp"]["adaptive"]) == set(GRASP_OBJECTS) and set(data["identification"]) == set(ALL_OBJECTS)
+    assert all(math.isfinite(c["mean_N"]) for row in data["grasp"].values() for c in row.values())
+    assert "trials/s" in proc.stdout and "real time" in proc.stdout and "1.19 ± 0.08" in proc.stdout
+    for name in ("force_profiles.png", "table2.png", "identification.png", "stiffness_profiles.png"):
+        assert (plots / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    helptext = subprocess.run([sys.executable, "-m", "teleimpedance.runtime.cli", "experiment", "grasp", "--help"],
+                              capture_output=True, text=True, timeout=60).stdout
+    assert "--trials" in helptext and "teleimpedance experiment grasp" in helptext
