@@ -4,9 +4,10 @@ What must hold on the loop thread:
 - :class:`StatusWriter` never blocks: a line is written only if ``select`` says stdout can take it (a pipe
   with room for ``PIPE_BUF`` bytes, so one short write cannot block); otherwise it is dropped and counted.
   It never changes the file descriptor's flags (a terminal shared with a shell stays blocking).
-- :class:`Recent` keeps the last ``n`` values; its percentiles sort at most ``n`` numbers (tens of µs). Status
-  figures come from such windows, never from the scheduler's histograms, whose percentiles cost a scan of
-  8 704 buckets (hundreds of µs): those are read once, for the report at exit.
+- :class:`Recent` keeps the last ``n`` values; its percentiles select from at most ``n`` numbers with
+  ``numpy.partition`` (about 40 µs for 1 000 values on the 2-core CI machine, where ``sorted`` took 100 µs).
+  Status figures come from such windows, never from the scheduler's histograms, whose percentiles cost a
+  scan of 8 704 buckets (hundreds of µs): those are read once, for the report at exit.
 """
 from __future__ import annotations
 
@@ -99,11 +100,13 @@ class Recent:
 
     def percentiles_ns(self, *qs: float) -> list[float]:
         """Nearest-rank percentiles (``qs`` in 0..100) of the window; NaN when empty."""
-        if not self.values:
+        n = len(self.values)
+        if not n:
             return [math.nan] * len(qs)
-        ordered = sorted(self.values)
-        n = len(ordered)
-        return [float(ordered[min(n - 1, max(0, math.ceil(q / 100 * n) - 1))]) for q in qs]
+        ranks = [min(n - 1, max(0, math.ceil(q / 100 * n) - 1)) for q in qs]
+        # a partial sort puts each rank's value where a full sort would (the values are integer ns)
+        ordered = np.partition(np.fromiter(self.values, dtype=np.int64, count=n), ranks)
+        return [float(ordered[k]) for k in ranks]
 
     def ms(self, q: float) -> float:
         return self.percentiles_ns(q)[0] * 1e-6

@@ -1,0 +1,47 @@
+"""The daemons' recent-value windows (status figures): nearest-rank percentiles of the last ``n`` values."""
+from __future__ import annotations
+
+import math
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from teleimpedance.runtime.daemons.common import Recent
+
+
+def window(values, n=None):
+    r = Recent(n or max(1, len(values)))
+    for v in values:
+        r.add(v)
+    return r
+
+
+def test_nearest_rank_percentiles_of_a_small_window():
+    r = window([50, 10, 40, 20, 30])
+    # rank ceil(q/100 * 5), 1-based, of 10 20 30 40 50
+    assert r.percentiles_ns(0, 20, 21, 50, 99, 100) == [10.0, 10.0, 20.0, 30.0, 50.0, 50.0]
+
+
+def test_only_the_last_n_values_count():
+    r = window(range(1, 7), n=4)  # 3 4 5 6 remain
+    assert r.percentiles_ns(25, 50, 100) == [3.0, 4.0, 6.0]
+
+
+def test_ties_negative_values_and_units():
+    assert window([7, 7, 7, 1]).percentiles_ns(50) == [7.0]
+    assert window([-5, 3, -1]).percentiles_ns(50) == [-1.0]  # a command age can be negative (offset error)
+    r = window([2_000_000, 4_000_000])
+    assert r.ms(50) == 2.0 and r.us(100) == 4000.0
+
+
+def test_an_empty_window_gives_nan():
+    assert all(math.isnan(x) for x in Recent(8).percentiles_ns(50, 99))
+
+
+@given(st.lists(st.integers(-10**12, 10**12), min_size=1, max_size=300), st.lists(st.floats(0, 100), min_size=1,
+                                                                                   max_size=4))
+def test_percentiles_are_the_sorted_windows_ranks(values, qs):
+    ordered = sorted(values)
+    n = len(ordered)
+    expected = [float(ordered[min(n - 1, max(0, math.ceil(q / 100 * n) - 1))]) for q in qs]
+    assert window(values).percentiles_ns(*qs) == expected
