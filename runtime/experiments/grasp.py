@@ -319,7 +319,8 @@ def print_report(report: GraspReport, console) -> None:
     from rich.table import Table
 
     objs = report.settings.grasp_objects
-    table = Table(title=f"Stabilised contact force (N), {report.settings.trials} trials (dim: paper Table 2)")
+    table = Table(title=f"Stabilised contact force (N), {report.settings.trials} trials",
+                  caption="dim rows: the paper's Table 2")
     table.add_column("mode")
     for o in objs:
         table.add_column(o.replace("_", " "), justify="right")
@@ -341,7 +342,7 @@ def print_report(report: GraspReport, console) -> None:
     for claim, ok in orderings(report).items():
         console.print(f"{'[green]holds[/green]' if ok else '[red]fails[/red]'}: {claim}")
     if report.faults:
-        console.print("device counters: " + ", ".join(f"{k} {v}" for k, v in sorted(report.faults.items())))
+        console.print("HAL fault counters, all trials: " + ", ".join(f"{k} {v}" for k, v in sorted(report.faults.items())))
     t = report.timing
     console.print(f"performance: {t['trials']} trials, {t['simulated_s']:.1f} s simulated in {t['wall_s']:.1f} s "
                   f"wall: {t['trials_per_s']:.2f} trials/s, {t['realtime_factor']:.1f}× real time")
