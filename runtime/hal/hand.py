@@ -5,7 +5,8 @@ What must hold for every implementation:
 - ``limits`` is ``(lower, upper)`` in rad; ``lower`` is fully open, ``upper`` fully closed; lower < upper.
 - ``read()`` returns a :class:`HandState` with positions (rad), velocities (rad/s), fingertip normal forces (N)
   and ``stamp_ns`` on CLOCK_MONOTONIC (or the virtual clock). Non-finite sensor values are replaced by the last
-  valid value, out-of-range values clamped to ``force_range``/``limits``; both set ``flags`` and count a fault.
+  valid value, out-of-range values clamped to ``force_range``/``limits``; both set ``flags`` and count a fault
+  (positions up to ``position_tolerance`` = 2 mrad past a limit are clamped silently: a joint on its stop).
 - ``write(cmd)`` clips positions to ``limits``, forces to ``[0, max_force]``, torques to ``±max_torque`` and
   speeds to ``[0, max_speed]``, sends the result and returns it. A command with the wrong shape or a NaN is
   not sent: the fault is counted, the last safe command is re-sent and returned (``strict=True`` raises
@@ -80,6 +81,11 @@ class DexterousHand(Device):
         if lower.shape != (N_HAND_JOINTS,) or upper.shape != (N_HAND_JOINTS,) or not (lower < upper).all():
             raise ValueError("hand limits must be two (6,) arrays with lower < upper")
         self.limits = JointLimits(lower, upper)
+        # A joint resting on its stop reads a hair past it (soft limits, encoder noise): up to this much beyond a
+        # limit is clamped silently; further is clamped, flagged and counted.
+        self.position_tolerance = 0.002  # rad
+        self._tol_lower = lower - self.position_tolerance
+        self._tol_upper = upper + self.position_tolerance
         self.max_force = np.broadcast_to(np.asarray(max_force, dtype=np.float64), (N_HAND_JOINTS,)).copy()
         self.max_torque = np.broadcast_to(np.asarray(max_torque, dtype=np.float64), (N_HAND_JOINTS,)).copy()
         self.max_speed = np.broadcast_to(np.asarray(max_speed, dtype=np.float64), (N_HAND_JOINTS,)).copy()
@@ -106,7 +112,9 @@ class DexterousHand(Device):
         self._require_readable()
         raw = self._read_raw()
         last = self._last_valid
-        pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self.limits.lower, self.limits.upper)
+        pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self._tol_lower, self._tol_upper)
+        if f1 == 0 and ((pos < self.limits.lower).any() or (pos > self.limits.upper).any()):
+            pos = arrays.clamp(pos, self.limits.lower, self.limits.upper)  # within tolerance: not a fault
         vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None, None)
         frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_lo, self._force_hi)
         flags = raw.flags | f1 | f2 | f3

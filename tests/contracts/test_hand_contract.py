@@ -104,3 +104,19 @@ def test_fail_enters_error_and_configure_recovers(hand_subject):
 
 def test_flags_module_names_bits():
     assert flags.describe(flags.CLAMPED | flags.NONFINITE) == ["clamped", "nonfinite"]
+
+
+def test_positions_a_hair_past_a_limit_are_clamped_silently_further_is_flagged():
+    from teleimpedance.hal_sim.memory import MemoryHand
+
+    hand = MemoryHand()
+    hand.configure()
+    lower, upper = hand.limits
+    hand.inject(positions=lower - 0.001)
+    s = hand.read()
+    np.testing.assert_allclose(s.positions, lower)
+    assert s.flags == 0 and hand.faults["reading_repaired"] == 0
+    hand.inject(positions=upper + 0.1)
+    s = hand.read()
+    np.testing.assert_allclose(s.positions, upper)
+    assert s.flags & flags.CLAMPED and hand.faults["reading_repaired"] == 1
