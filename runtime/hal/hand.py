@@ -113,8 +113,8 @@ class DexterousHand(Device):
         raw = self._read_raw()
         last = self._last_valid
         pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self._tol_lower, self._tol_upper)
-        if f1 == 0 and ((pos < self.limits.lower).any() or (pos > self.limits.upper).any()):
-            pos = arrays.clamp(pos, self.limits.lower, self.limits.upper)  # within tolerance: not a fault
+        if (pos < self.limits.lower).any() or (pos > self.limits.upper).any():
+            pos = arrays.clamp(pos, self.limits.lower, self.limits.upper)  # a hair past is not a fault (f1 == 0)
         vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None, None)
         frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_lo, self._force_hi)
         flags = raw.flags | f1 | f2 | f3
