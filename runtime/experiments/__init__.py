@@ -15,4 +15,5 @@ To add an experiment, add one line here; ``runtime/commands/experiment.py`` buil
 EXPERIMENTS: dict[str, str] = {
     "teleimpedance": "teleimpedance.runtime.experiments.teleimpedance_exp",
     "grasp": "teleimpedance.runtime.experiments.grasp",
+    "hil": "teleimpedance.runtime.experiments.hil",
 }
