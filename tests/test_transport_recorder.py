@@ -35,7 +35,9 @@ def publish_all(m: Transport, f: Transport) -> dict[str, bytes]:
         f.outlet("feedback"): wire.FeedbackMsg(np.full(5, 0.5), vib_count=(1,) * 8),
         f.outlet("status"): wire.StatusMsg(role=wire.Role.FOLLOWER, rate_hz=1000.0),
     }
-    time.sleep(0.4)
+    end = time.monotonic() + 10  # the recorder's subscription reaches the master's session in the background
+    while not all(out.matched for out in msgs) and time.monotonic() < end:
+        time.sleep(0.01)
     sent = {}
     for out, msg in msgs.items():
         for _ in range(3):

@@ -111,7 +111,7 @@ def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
     frames_before = set(sys._current_frames())
     inlet = f.inlet("command", "master", capacity=64)
     out = m.outlet("command")
-    time.sleep(0.3)
+    assert wait_for(lambda: out.matched)  # the subscription has reached the publisher's session
     for _ in range(50):
         out.send(wire.HandCommandMsg(np.zeros(6)))
     got = []

@@ -56,6 +56,11 @@ class Outlet:
         self.failed = 0
         self.last_error = ""
 
+
+    @property
+    def matched(self) -> bool:
+        """Whether zenoh knows of a subscriber for this key (a put before that is not delivered anywhere)."""
+        return bool(self._pub.matching_status.matching)
     def send(self, msg: wire.Message) -> int:
         """Publish ``msg``; returns its seq (0 if zenoh refused it, which is counted)."""
         self.seq += 1
