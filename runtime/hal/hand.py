@@ -84,15 +84,18 @@ class DexterousHand(Device):
         # A joint resting on its stop reads a hair past it (soft limits, encoder noise): up to this much beyond a
         # limit is clamped silently; further is clamped, flagged and counted.
         self.position_tolerance = 0.002  # rad
-        self._tol_lower = lower - self.position_tolerance
-        self._tol_upper = upper + self.position_tolerance
+        self._position_bounds = arrays.Bounds(lower, upper, N_HAND_JOINTS)
+        self._position_tolerated = arrays.Bounds(lower - self.position_tolerance, upper + self.position_tolerance,
+                                                 N_HAND_JOINTS)
         self.max_force = np.broadcast_to(np.asarray(max_force, dtype=np.float64), (N_HAND_JOINTS,)).copy()
         self.max_torque = np.broadcast_to(np.asarray(max_torque, dtype=np.float64), (N_HAND_JOINTS,)).copy()
         self.max_speed = np.broadcast_to(np.asarray(max_speed, dtype=np.float64), (N_HAND_JOINTS,)).copy()
         lo, hi = force_range if force_range is not None else (0.0, float(self.max_force.max()) * 2.0)
         self.force_range = (float(lo), float(hi))
-        self._force_lo = np.full(N_HAND_JOINTS, self.force_range[0])
-        self._force_hi = np.full(N_HAND_JOINTS, self.force_range[1])
+        self._force_bounds = arrays.Bounds(self.force_range[0], self.force_range[1], N_HAND_JOINTS)
+        self._command_forces = arrays.Bounds(0.0, self.max_force, N_HAND_JOINTS)
+        self._command_torques = arrays.Bounds(-self.max_torque, self.max_torque, N_HAND_JOINTS)
+        self._command_speeds = arrays.Bounds(0.0, self.max_speed, N_HAND_JOINTS)
         unknown = set(capabilities) - HAND_CAPABILITIES
         if unknown:
             raise ValueError(f"unknown hand capabilities {sorted(unknown)}; known: {sorted(HAND_CAPABILITIES)}")
@@ -112,11 +115,11 @@ class DexterousHand(Device):
         self._require_readable()
         raw = self._read_raw()
         last = self._last_valid
-        pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self._tol_lower, self._tol_upper)
-        if (pos < self.limits.lower).any() or (pos > self.limits.upper).any():
+        pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self._position_tolerated)
+        if not self._position_bounds.contains(pos.tolist()):
             pos = arrays.clamp(pos, self.limits.lower, self.limits.upper)  # a hair past is not a fault (f1 == 0)
-        vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None, None)
-        frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_lo, self._force_hi)
+        vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None)
+        frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_bounds)
         flags = raw.flags | f1 | f2 | f3
         if f1 | f2 | f3:
             self.count_fault("reading_repaired", f"{self._name()}: reading repaired (flags {f1 | f2 | f3})")
@@ -140,20 +143,16 @@ class DexterousHand(Device):
 
     def clip(self, cmd: HandCommand) -> HandCommand:
         """The command this hand would send for ``cmd``; raises :class:`arrays.BadValue` if malformed."""
-        pos = arrays.clamp(arrays.vector(cmd.positions, 6, "positions"), self.limits.lower, self.limits.upper)
-        forces = None
-        if cmd.max_forces is not None:
-            forces = arrays.clamp(arrays.vector(cmd.max_forces, 6, "max_forces"), 0.0, self.max_force)
+        pos = self._position_bounds.clip(cmd.positions, "positions")
+        forces = None if cmd.max_forces is None else self._command_forces.clip(cmd.max_forces, "max_forces")
         torques = None
         if cmd.torques is not None:
-            raw = arrays.vector(cmd.torques, 6, "torques")
+            raw = self._command_torques.clip(cmd.torques, "torques")
             if "torque" in self.capabilities:
-                torques = arrays.clamp(raw, -self.max_torque, self.max_torque)
+                torques = raw
             else:
                 self.count_fault("torque_unsupported", f"{self._name()}: torque mode not supported; torques dropped")
-        speeds = None
-        if cmd.speeds is not None:
-            speeds = arrays.clamp(arrays.vector(cmd.speeds, 6, "speeds"), 0.0, self.max_speed)
+        speeds = None if cmd.speeds is None else self._command_speeds.clip(cmd.speeds, "speeds")
         return HandCommand(pos, forces, torques, speeds)
 
     # ------------------------------------------------------------ safe state
