@@ -53,6 +53,9 @@ class EmgSensor(Device):
         if len(stamps) == 0:
             return EmgBlock(samples, stamps)
         lo, hi = self.sample_range
+        if lo < samples.min() and samples.max() < hi:  # the common case; NaN fails both comparisons
+            self.samples_delivered += len(samples)
+            return EmgBlock(samples, stamps)
         flags = 0
         saturated = None
         if not np.isfinite(samples).all():
