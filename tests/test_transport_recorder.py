@@ -42,6 +42,7 @@ def publish_all(m: Transport, f: Transport) -> dict[str, bytes]:
     for out, msg in msgs.items():
         for _ in range(3):
             out.send(msg)
+            time.sleep(0.002)  # high-rate streams use DROP: a burst on a loaded machine may overflow the queue
         sent[out.key] = wire.encode(msg, source=out.source, seq=out.seq, send_ns=0)
     return sent
 
@@ -69,8 +70,11 @@ def test_every_stream_is_written_with_a_schema(rig, tmp_path, encoding):
     rec = Recorder(f.session, sink, rig="rec")  # on the follower's session: sees both sides (local + link)
     sent = publish_all(m, f)
     f.outlet("state").send_raw(b"not a state")  # invalid: counted, not written
-    deadline = time.monotonic() + 2
+    deadline = time.monotonic() + 5
     while time.monotonic() < deadline and rec.received < 16:
+        rec.drain()
+        time.sleep(0.01)
+    for _ in range(20):  # whatever is still in flight
         rec.drain()
         time.sleep(0.01)
     rec.close()

@@ -29,6 +29,8 @@ Faults (counted in :attr:`faults` by reason):
 """
 from __future__ import annotations
 
+from abc import abstractmethod
+
 from collections import deque
 from typing import Callable
 
@@ -100,12 +102,13 @@ class InspireHand(DexterousHand):
         self.states_completed = 0
 
     # --------------------------------------------------------------------------------- link specifics
+    @abstractmethod
     def _make_engine(self) -> Engine:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def _feedback_reads(self) -> list[Transaction]:
         """The reads of one feedback cycle; the last must have ``completes_state=True``."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------------------------ runtime state
     def _reset_runtime(self) -> None:

@@ -21,6 +21,8 @@ What must hold (each daemon's module says it for its tasks):
 """
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import math
 import time
 
@@ -36,7 +38,7 @@ def window_ms(window: Recent, *qs: float) -> list[float | None]:
     return [finite_or_none(v * 1e-6) for v in window.percentiles_ns(*qs)]
 
 
-class DaemonBase:
+class DaemonBase(ABC):
     role: str  # "follower" or "master"
     peer: str  # the other daemon's role
     wire_role: wire.Role
@@ -91,13 +93,14 @@ class DaemonBase:
                            every(base, self.rig.scheduler.status_hz, "scheduler.status_hz"))
         scheduler.attach_devices(self.devices)
 
+    @abstractmethod
     def _tasks(self, base_hz: float) -> list:
         """The daemon's own ``(task, rate_hz or None for every tick)``, in tick order, between link and ping."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ tasks
+    @abstractmethod
     def link_step(self, now: int, period_s: float) -> None:
-        raise NotImplementedError
+        ...
 
     def _begin_tick(self, period_s: float) -> None:
         """First thing of the link task: the tick's start (for ``work``) and its measured period."""
@@ -157,18 +160,19 @@ class DaemonBase:
             else:
                 self.out.line(self.status_line(s))
 
+    @abstractmethod
     def _status_mode(self) -> int:
         """The ``mode`` of the status message."""
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ reading
+    @abstractmethod
     def status(self) -> dict:
         """The status event (and the source of the status line and message); cheap enough for the loop."""
-        raise NotImplementedError
 
     @staticmethod
+    @abstractmethod
     def status_line(s: dict) -> str:
-        raise NotImplementedError
+        ...
 
     def _latency_status(self, **windows) -> dict:
         """``latency`` of the status: the RTT window, pongs, clock offset, then the daemon's own ``windows``."""
@@ -207,8 +211,9 @@ class DaemonBase:
         return {}
 
     # ------------------------------------------------------------------ stop
+    @abstractmethod
     def shutdown(self) -> None:
-        raise NotImplementedError
+        ...
 
     def _release_devices(self) -> None:
         """Each device deactivated (if active) and finalized, in order. Never raises."""
@@ -268,9 +273,9 @@ class FollowerBase(DaemonBase):
         if mode != self.mode:
             self._set_mode(mode, now)
 
+    @abstractmethod
     def _take_command(self, msg) -> None:
         """The newest accepted command of this tick (``self.command`` is already ``msg``)."""
-        raise NotImplementedError
 
     def _on_presence(self, ev, now: int) -> None:
         if ev.role == "master" and not ev.present and self.cfg.safe_on_master_gone:
@@ -290,9 +295,9 @@ class FollowerBase(DaemonBase):
                   mode=name, reason=reason, t_ns=now, last_command_ns=self.wd.last_recv_ns,
                   timeout_ns=self.wd.timeout_ns, command_source=self.wd.seq.source)
 
+    @abstractmethod
     def _enter_safe(self, now: int) -> bool:
         """Entering the safe state: latch the device's safe command. ``False`` if that failed the device."""
-        raise NotImplementedError
 
     def _device_failed(self, reason: str, now: int) -> None:
         """The device raised: its safe action runs, the watchdog goes safe for good (device errors are final),
@@ -314,8 +319,9 @@ class FollowerBase(DaemonBase):
     def state_step(self, now: int, period_s: float) -> None:
         self.state_out.send(self.state_message())
 
+    @abstractmethod
     def state_message(self):
-        raise NotImplementedError
+        ...
 
     def _link_state(self) -> dict:
         """The fields every follower state message carries: mode, the newest command, link counters."""
@@ -367,9 +373,9 @@ class FollowerBase(DaemonBase):
             pass
         self._release_devices()
 
+    @abstractmethod
     def _stop_safe(self, now: int) -> None:
         """On stop (not in error): the safe state, its command written once more."""
-        raise NotImplementedError
 
 
 class MasterBase(DaemonBase):
