@@ -51,3 +51,22 @@ def test_demo_headless_writes_recording_plots_and_summary(tmp_path):
             states += 1
     assert states > 200
     assert "latency (ms)" in res.stdout and "grasps" in res.stdout
+
+
+def test_live_view_rates_come_from_status_stamps_not_refreshes():
+    from teleimpedance.runtime.demo.live import LiveView
+
+    view = LiveView()
+
+    def status(t_s, ticks, received):
+        return {"t_ns": int(t_s * 1e9), "mode": "active", "reason": "none", "loop": {"ticks": ticks},
+                "commands": {"received": received}, "hand": {"forces_n": [0.5] * 6}, "latency": {}}
+
+    view.table(status(1.0, 1000, 200), {"t_ns": 1, "commands_sent": 10}, 1.0)
+    line = view.line(status(1.5, 1500, 300), None, 1.5)
+    assert "loop 1000 Hz" in line and "cmds 200/s" in line
+    line = view.line(status(1.5, 1500, 300), None, 1.75)  # refreshed again before the next status
+    assert "loop 1000 Hz" in line and "cmds 200/s" in line
+    table = view.table(status(2.0, 1990, 400), None, 2.0)
+    assert table.row_count >= 8
+    assert view.rates.values["ticks"] == 980.0

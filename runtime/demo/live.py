@@ -5,26 +5,30 @@ logs stay readable. Rates are computed from counter deltas between two status ev
 """
 from __future__ import annotations
 
-import time
-
 from rich.table import Table
 
 FINGERS = ("little", "ring", "middle", "index", "thumb")
 
 
 class Rates:
-    """Per-second rates of monotonically growing counters, between successive updates."""
+    """Per-second rates of monotonically growing counters, between successive status events.
+
+    ``t`` is the status event's own stamp (the daemon's clock, s): the view refreshes faster than statuses
+    arrive, and a repeated event must not count as "no progress".
+    """
 
     def __init__(self) -> None:
         self._last: dict[str, tuple[float, float]] = {}
         self.values: dict[str, float] = {}
 
-    def update(self, name: str, value: float | None, t: float) -> float | None:
-        if value is None:
-            return None
+    def update(self, name: str, value: float | None, t: float | None) -> float | None:
+        if value is None or t is None:
+            return self.values.get(name)
         prev = self._last.get(name)
+        if prev is not None and t <= prev[0]:
+            return self.values.get(name)  # the same status event as last time
         self._last[name] = (t, value)
-        if prev is not None and t > prev[0]:
+        if prev is not None:
             self.values[name] = (value - prev[1]) / (t - prev[0])
         return self.values.get(name)
 
@@ -58,15 +62,16 @@ class LiveView:
                 self._seen_onsets = onsets
 
     def _figures(self, follower: dict | None, master: dict | None) -> dict:
-        t = time.monotonic()
         f = follower or {}
         m = master or {}
+        tf = f["t_ns"] / 1e9 if "t_ns" in f else None
+        tm = m["t_ns"] / 1e9 if "t_ns" in m else None
         return {
             "follower_mode": f.get("mode", "-"),
             "reason": f.get("reason", ""),
-            "cmd_rate": self.rates.update("cmds", (f.get("commands") or {}).get("received"), t),
-            "sent_rate": self.rates.update("sent", m.get("commands_sent"), t),
-            "loop_rate": self.rates.update("ticks", (f.get("loop") or {}).get("ticks"), t),
+            "cmd_rate": self.rates.update("cmds", (f.get("commands") or {}).get("received"), tf),
+            "sent_rate": self.rates.update("sent", m.get("commands_sent"), tm),
+            "loop_rate": self.rates.update("ticks", (f.get("loop") or {}).get("ticks"), tf),
             "rtt": (f.get("latency") or {}).get("rtt_p50_ms"),
             "age": (f.get("latency") or {}).get("command_age_p50_ms"),
             "g2a": (m.get("latency") or {}).get("glove_to_applied_p50_ms"),
