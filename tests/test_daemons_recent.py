@@ -45,3 +45,22 @@ def test_percentiles_are_the_sorted_windows_ranks(values, qs):
     n = len(ordered)
     expected = [float(ordered[min(n - 1, max(0, math.ceil(q / 100 * n) - 1))]) for q in qs]
     assert window(values).percentiles_ns(*qs) == expected
+
+
+def test_status_writer_never_writes_broken_json(tmp_path):
+    import json
+    import os
+
+    from teleimpedance.runtime.daemons.common import PIPE_BUF, StatusWriter
+
+    r, w = os.pipe()
+    writer = StatusWriter(w)
+    assert writer.event("status", t_ns=5, blob="x" * (2 * PIPE_BUF))
+    assert writer.event("status", t_ns=6, small=1)
+    os.close(w)
+    lines = os.read(r, 4 * PIPE_BUF).decode().splitlines()
+    os.close(r)
+    first, second = (json.loads(line) for line in lines)
+    assert first["event"] == "status" and first["truncated_bytes"] > PIPE_BUF and first["t_ns"] == 5
+    assert second == {"event": "status", "t_ns": 6, "small": 1}
+    assert writer.truncated == 1 and writer.written == 2

@@ -29,16 +29,24 @@ PIPE_BUF = 4096
 
 
 class StatusWriter:
-    """Writes whole lines to a file descriptor without ever blocking the caller."""
+    """Writes whole lines to a file descriptor without ever blocking the caller.
+
+    A line is written in one ``write`` of at most ``PIPE_BUF`` bytes (atomic on a pipe). A longer plain line is
+    cut and ends in ``~``; a longer JSON event is replaced by a valid ``{"event": ..., "truncated_bytes": N}``
+    so a reader never gets broken JSON. Both are counted in ``truncated``; lines a full pipe refused in
+    ``dropped``.
+    """
 
     def __init__(self, fd: int | None = None) -> None:
         self.fd = sys.stdout.fileno() if fd is None else fd
         self.written = 0
         self.dropped = 0
+        self.truncated = 0
 
     def line(self, text: str) -> bool:
         data = (text.rstrip("\n") + "\n").encode()
         if len(data) > PIPE_BUF:
+            self.truncated += 1
             data = data[: PIPE_BUF - 2] + b"~\n"
         try:
             _, writable, _ = select.select([], [self.fd], [], 0)
@@ -53,7 +61,11 @@ class StatusWriter:
         return True
 
     def event(self, kind: str, **fields) -> bool:
-        return self.line(json.dumps({"event": kind, **fields}, default=_json_default))
+        text = json.dumps({"event": kind, **fields}, default=_json_default)
+        if len(text.encode()) + 1 > PIPE_BUF:
+            self.truncated += 1
+            text = json.dumps({"event": kind, "truncated_bytes": len(text.encode()), "t_ns": fields.get("t_ns")})
+        return self.line(text)
 
 
 class EventOut:

@@ -28,6 +28,8 @@ What must hold:
 """
 from __future__ import annotations
 
+from collections import deque
+
 import time
 
 import numpy as np
@@ -75,7 +77,7 @@ class FollowerDaemon(FollowerBase):
         self.vib_amp = np.zeros(len(VIBRATION_LOCATIONS))
         self.vib_dur = np.zeros(len(VIBRATION_LOCATIONS))
         self.vib_onset = [0] * len(VIBRATION_LOCATIONS)
-        self.presence_events: list[tuple[str, bool]] = []
+        self.presence_events: deque[tuple[str, bool]] = deque(maxlen=256)  # newest presence changes
         self.hand_errors = 0
 
     def _tasks(self, base_hz: float) -> list:
