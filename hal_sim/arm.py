@@ -27,14 +27,14 @@ What must hold:
 """
 from __future__ import annotations
 
-import time
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from teleimpedance.runtime.clock import now_function
 from teleimpedance.runtime.hal import Arm, ArmCommand, ArmState, DeviceFault
 from teleimpedance.tasks.cartesian_impedance import CartesianImpedance, default_damping
 
@@ -53,16 +53,6 @@ MAX_DAMPING = (300.0, 300.0, 300.0, 20.0, 20.0, 20.0)
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """3-vector cross product (np.cross costs ~25 us per call in its axis handling; this is ~2 us)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def _now_fn(clock: Any) -> Callable[[], int]:
-    if clock is None:
-        return time.monotonic_ns
-    if hasattr(clock, "now_ns"):
-        return clock.now_ns
-    if callable(clock):
-        return clock
-    raise TypeError("clock must be None, an object with now_ns(), or a callable returning nanoseconds")
 
 
 class SimArm(Arm):
@@ -91,7 +81,7 @@ class SimArm(Arm):
                          safe_stiffness=np.asarray(safe_stiffness, float), strict=strict)
         self.max_damping = np.asarray(max_damping, float).reshape(6)
         self.clock = clock
-        self._now = _now_fn(clock)
+        self._now = now_function(clock)
         self._virtual = bool(getattr(clock, "virtual", False))
         self.model_path = Path(model_path) if model_path else MODEL_PATH
         self.table = table

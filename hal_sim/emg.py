@@ -22,13 +22,13 @@ What must hold: deterministic for a seed, whatever the read pattern (sources are
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from teleimpedance.runtime.clock import now_function
 from teleimpedance.runtime.hal import EmgSensor
 
 from .activation import Profile, profile_by_name
@@ -176,16 +176,6 @@ class EmgSignal:
         return out
 
 
-def _now_fn(clock: Any) -> Callable[[], int]:
-    if clock is None:
-        return time.monotonic_ns
-    if hasattr(clock, "now_ns"):
-        return clock.now_ns
-    if callable(clock):
-        return clock
-    raise TypeError("clock must be None, an object with now_ns(), or a callable returning nanoseconds")
-
-
 class SimEmg(EmgSensor):
     """8-channel simulated sEMG, ``variant="myo"`` (200 Hz counts) or ``"amplifier"`` (1 kHz volts)."""
 
@@ -209,7 +199,7 @@ class SimEmg(EmgSensor):
         self._args = dict(variant=variant, profile=profile, seed=seed, crosstalk=crosstalk, anti_alias=anti_alias)
         self.signal = EmgSignal(**self._args)
         self.profile = self.signal.profile
-        self._now = _now_fn(clock)
+        self._now = now_function(clock)
         self._max_catch_up = int(max_catch_up_s * spec.rate_hz)
         self.t0_ns = 0
 

@@ -33,14 +33,14 @@ clock, e.g. ``VirtualClock.now_ns``); velocity is the analytic derivative of pos
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Callable, ClassVar, Literal, Protocol
+from typing import ClassVar, Literal, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from teleimpedance.runtime.clock import now_function
 from teleimpedance.runtime.hal import HapticStylus, StylusState
 
 
@@ -145,12 +145,6 @@ class HoldPath:
         return self.position.copy(), np.zeros(3), np.eye(3), 0
 
 
-def _as_clock(clock) -> Callable[[], int]:
-    if clock is None:
-        return time.monotonic_ns
-    return clock.now_ns if hasattr(clock, "now_ns") else clock
-
-
 class SimStylus(HapticStylus):
     driver: ClassVar[str] = "sim"
 
@@ -174,7 +168,7 @@ class SimStylus(HapticStylus):
                  loop: bool = False, max_force: float = 7.9, record_limit: int = 200_000,
                  strict: bool = False) -> None:
         super().__init__(max_force=max_force, strict=strict)
-        self._clock = _as_clock(clock)
+        self._clock = now_function(clock)
         self.seed = int(seed)
         self.variability = float(variability)
         self.loop = bool(loop)

@@ -98,3 +98,15 @@ class VirtualClock:
     def exec_ns(self) -> int:
         """Clock used to time task execution: virtual (deterministic) unless ``real_exec_time``."""
         return time.perf_counter_ns() if self.real_exec_time else self._now
+
+
+def now_function(clock=None):
+    """The ``() -> ns`` a device stamps readings with: ``None`` is CLOCK_MONOTONIC, an object with ``now_ns()``
+    (a RealClock, VirtualClock or SimWorld) gives that method, a callable is used as is."""
+    if clock is None:
+        return time.monotonic_ns
+    if hasattr(clock, "now_ns"):
+        return clock.now_ns
+    if callable(clock):
+        return clock
+    raise TypeError("clock must be None, an object with now_ns(), or a callable returning nanoseconds")

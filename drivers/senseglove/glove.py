@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from teleimpedance.runtime.hal import DataGlove, DeviceUnavailable, GloveCommand, GloveState, Vibration
 from teleimpedance.runtime.hal import flags as F
+from teleimpedance.runtime.clock import now_function
 
 from . import binding
 from .convert import LOWER, UPPER, AngleMap
@@ -40,12 +41,6 @@ from .convert import LOWER, UPPER, AngleMap
 NOVA2_MOTORS: tuple[str, ...] = ("thumb_tip", "index_tip", "palm_index", "palm_pinky")
 NOVA2_VIBRATION_LOCATIONS: tuple[str, ...] = NOVA2_MOTORS + ("whole_hand",)
 NOVA2_ROUTING: dict[str, str] = {"middle_tip": "palm_index", "ring_tip": "palm_pinky", "pinky_tip": "palm_pinky"}
-
-
-def _as_clock(clock):
-    if clock is None:
-        return time.monotonic_ns
-    return clock.now_ns if hasattr(clock, "now_ns") else clock
 
 
 class SenseGlove(DataGlove):
@@ -82,7 +77,7 @@ class SenseGlove(DataGlove):
         )
         self.settings = s
         self.library = s.library
-        self._clock = _as_clock(s.clock)
+        self._clock = now_function(s.clock)
         self._right = 1 if s.hand == "right" else 0
         self._haptic_period = int(1e9 / s.haptic_rate_hz)
         self._keepalive_period = int(1e9 / s.keepalive_hz)
