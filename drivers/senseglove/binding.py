@@ -12,6 +12,8 @@ import ctypes
 
 import numpy as np
 
+from teleimpedance.drivers.shared_library import open_library
+
 ABI_VERSION = 1
 
 INIT_SENSECOM_RUNNING, INIT_STARTED_HERE, INIT_NOT_RUNNING = 2, 1, 0
@@ -126,18 +128,8 @@ class SGShim:
 
 
 def load(library: str) -> SGShim:
-    try:
-        lib = ctypes.CDLL(library)
-    except OSError as exc:
-        raise SGLibraryError(
-            f"cannot load the SenseGlove shim {library!r} (glove setting `library`): {exc}; {BUILD_HINT}"
-        ) from exc
-    missing = [name for name in SIGNATURES if not hasattr(lib, name)]
-    if missing:
-        raise SGLibraryError(
-            f"{library!r} (glove setting `library`) is not the SenseGlove shim: it lacks {', '.join(missing)}; "
-            f"{BUILD_HINT}"
-        )
+    lib = open_library(library, SIGNATURES, error=SGLibraryError, what="SenseGlove shim",
+                       setting="glove setting `library`", hint=BUILD_HINT)
     shim = SGShim(lib, library)
     version = shim.abi_version()
     if version != ABI_VERSION:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import ctypes
 import sys
 
+from teleimpedance.drivers.shared_library import open_library
+
 # ------------------------------------------------------------------ types (hdDefines.h)
 HDuint = HDenum = HDerror = HHD = HDCallbackCode = ctypes.c_uint
 HDint = ctypes.c_int
@@ -224,18 +226,8 @@ class HDAPI:
 
 def load(library: str) -> HDAPI:
     """Open ``library`` and bind the HD API; :class:`HDLibraryError` names the setting on failure."""
-    try:
-        lib = ctypes.CDLL(library)
-    except OSError as exc:
-        raise HDLibraryError(
-            f"cannot load the OpenHaptics HD library {library!r} (stylus setting `library`): {exc}; {INSTALL_HINT}"
-        ) from exc
-    missing = [name for name in SIGNATURES if not hasattr(lib, name)]
-    if missing:
-        raise HDLibraryError(
-            f"{library!r} (stylus setting `library`) is not an OpenHaptics HD library: it lacks "
-            f"{', '.join(missing)}; {INSTALL_HINT}"
-        )
+    lib = open_library(library, SIGNATURES, error=HDLibraryError, what="OpenHaptics HD library",
+                       setting="stylus setting `library`", hint=INSTALL_HINT)
     return HDAPI(lib, library)
 
 
