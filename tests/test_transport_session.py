@@ -49,9 +49,10 @@ def test_commands_flow_with_sequence_and_age(pair):
     f, m = pair
     inlet = f.inlet("command", "master", capacity=64)
     out = m.outlet("command")
-    time.sleep(0.3)
+    assert wait_for(lambda: out.matched)
     for i in range(10):
         assert out.send(wire.HandCommandMsg(np.full(6, 0.1 * i), source_ns=i)) == i + 1
+        time.sleep(0.001)  # DROP congestion control: a burst on a loaded machine may overflow the queue
     got = []
     wait_for(lambda: got.extend(inlet.poll()) or len(got) >= 10)
     assert [r.header.seq for r in got] == list(range(1, 11))
@@ -66,9 +67,10 @@ def test_ring_keeps_only_the_newest(pair):
     f, m = pair
     inlet = f.inlet("command", "master", capacity=4)
     out = m.outlet("command")
-    time.sleep(0.3)
+    assert wait_for(lambda: out.matched)
     for i in range(20):
         out.send(wire.HandCommandMsg(np.zeros(6)))
+        time.sleep(0.001)  # paced as above; the ring still holds only the newest 4 when polled
     time.sleep(0.3)
     got = inlet.poll()
     assert len(got) == 4 and got[-1].header.seq == 20
@@ -81,7 +83,7 @@ def test_bad_payloads_are_counted_not_delivered(pair):
     f, m = pair
     inlet = f.inlet("command", "master", capacity=64)
     out = m.outlet("command")
-    time.sleep(0.3)
+    assert wait_for(lambda: out.matched)
     good = wire.encode(wire.HandCommandMsg(np.zeros(6)), source=1, seq=1, send_ns=1)
     for bad in (b"garbage", good[:100], good[:2] + b"\x09" + good[3:], good[:3] + b"\x02" + good[4:]):
         out.send_raw(bad)
