@@ -116,6 +116,7 @@ def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
     assert wait_for(lambda: out.matched)  # the subscription has reached the publisher's session
     for _ in range(50):
         out.send(wire.HandCommandMsg(np.zeros(6)))
+        time.sleep(0.001)  # paced: DROP congestion control may shed a burst on a loaded machine
     got = []
     wait_for(lambda: got.extend(inlet.poll()) or len(got) >= 50)
     assert len(got) == 50
