@@ -25,6 +25,7 @@ def test_embedded_default_is_peer_on_loopback_without_scouting():
         assert d["scouting"]["multicast"]["enabled"] is False
         assert d["scouting"]["gossip"]["enabled"] is False
         assert d["transport"]["link"]["tx"]["queue"]["congestion_control"]["drop"]["wait_before_drop"] == 50
+        assert d["transport"]["link"]["tx"]["queue"]["size"]["real_time"] == 8  # zenoh's 2 drops under CPU load
     assert f["listen"]["endpoints"] == ["tcp/127.0.0.1:7447"] and f["connect"]["endpoints"] == []
     assert m["connect"]["endpoints"] == ["tcp/127.0.0.1:7447"] and m["listen"]["endpoints"] == ["tcp/127.0.0.1:7448"]
 

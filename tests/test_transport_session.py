@@ -87,6 +87,7 @@ def test_bad_payloads_are_counted_not_delivered(pair):
     good = wire.encode(wire.HandCommandMsg(np.zeros(6)), source=1, seq=1, send_ns=1)
     for bad in (b"garbage", good[:100], good[:2] + b"\x09" + good[3:], good[:3] + b"\x02" + good[4:]):
         out.send_raw(bad)
+        time.sleep(0.001)  # paced as above
     out.send_raw(good)
     got = []
     wait_for(lambda: got.extend(inlet.poll()) or inlet.dropped >= 4 and got)

@@ -54,6 +54,10 @@ class TransportConfig(_Section):
     drop_wait_us: int = Field(
         50, ge=0, le=1_000_000,
         description="How long a DROP put may wait for a full transmit queue before dropping (zenoh default 1000).")
+    realtime_queue_batches: int = Field(
+        8, ge=1, le=64,
+        description="Transmit-queue depth (batches) of the REAL_TIME priority the high-rate streams use (zenoh "
+                    "default 2): how many express samples may wait while zenoh's TX thread is not scheduled.")
     lowlatency: bool = Field(False, description="zenoh transport/unicast/lowlatency (needs qos off; both sides alike).")
     overrides: dict[str, Any] = Field(
         default_factory=dict, description='Extra zenoh config keys, e.g. {"transport/link/tx/lease" = 3000}.')
@@ -103,6 +107,7 @@ def zenoh_config(
     _insert(cfg, "listen/endpoints", list(ep.listen if listen is None else listen))
     _insert(cfg, "connect/endpoints", list(ep.connect if connect is None else connect))
     _insert(cfg, "transport/link/tx/queue/congestion_control/drop/wait_before_drop", tc.drop_wait_us)
+    _insert(cfg, "transport/link/tx/queue/size/real_time", tc.realtime_queue_batches)
     if tc.lowlatency:
         _insert(cfg, "transport/unicast/lowlatency", True)
         _insert(cfg, "transport/unicast/qos/enabled", False)
