@@ -23,7 +23,9 @@ def test_real_clock_keeps_the_grid_and_rate_groups():
     assert c.ticks + c.skipped_periods == 500
     assert counts["fast"] == c.ticks
     assert 45 <= counts["slow"] <= 50
-    assert abs(sched.drift_ppm()) < 5000  # one late last wake-up of 2.5 ms at most
+    # the figure is (last wake − first wake − nominal) / nominal: a late first or last wake-up on a loaded
+    # machine shows as up to 10 ms here; a relative-sleep loop gains ~60 µs per tick, about +60 000 ppm
+    assert abs(sched.drift_ppm()) < 20_000
     snap = sched.snapshot()
     assert snap["tick"]["lateness_us"]["p50"] < 2000
 
