@@ -22,8 +22,7 @@ newest command; control resumes only per the watchdog's rule; an arm that fails 
 with mode ``safe`` (reason ``stopping``) is published.
 
 The link, watchdog, ping, status and stop plumbing is :class:`~.base.FollowerBase`'s; this module adds the arm
-and its :class:`ArmFollower`. Unlike the hand follower's, its events (``presence``, ``mode``) are JSON lines
-even without ``--json``.
+and its :class:`ArmFollower`.
 """
 from __future__ import annotations
 
@@ -38,7 +37,7 @@ from ..hal.errors import DeviceError
 from ..task import FunctionTask
 from ..transport import wire
 from .base import FollowerBase
-from .common import EventOut, StatusWriter, finite_or_none
+from .common import StatusWriter, finite_or_none
 
 _ZERO6 = np.zeros(6)
 
@@ -47,7 +46,6 @@ class ArmFollowerDaemon(FollowerBase):
     def __init__(self, rig, arm, transport, *, clock=time.monotonic_ns, out: StatusWriter | None = None,
                  json_status: bool = False) -> None:
         super().__init__(rig, arm, transport, clock=clock, out=out, json_status=json_status)
-        self.note = EventOut(out, True, self.role)  # the arm daemons' events are JSON lines in either output mode
         self.arm = arm
         self.follower = ArmFollower(arm)
         self.cmd_in = transport.inlet("arm_command", "master")

@@ -22,8 +22,7 @@ devices are finalized. The Luo calibration comes from ``[master] emg_calibration
 ``teleimpedance calibrate emg --out``).
 
 The link, ping, status and stop plumbing is :class:`~.base.MasterBase`'s; this module adds the EMG stiffness,
-the stylus and the workspace mapping. Unlike the hand master's, its events (``presence``, ``follower_mode``,
-``mode``) are JSON lines even without ``--json``.
+the stylus and the workspace mapping.
 """
 from __future__ import annotations
 
@@ -40,7 +39,7 @@ from ..hal.errors import DeviceError
 from ..task import FunctionTask
 from ..transport import wire
 from .base import MasterBase
-from .common import DaemonError, EventOut, StatusWriter, every, finite_or_none
+from .common import DaemonError, StatusWriter, every, finite_or_none
 
 #: Arm states older than this (master clock, receive time) give no force feedback: better none than stale.
 FEEDBACK_MAX_AGE_NS = 100_000_000
@@ -64,7 +63,6 @@ class ArmMasterDaemon(MasterBase):
     def __init__(self, rig, emg, stylus, transport, *, clock=time.monotonic_ns, out: StatusWriter | None = None,
                  json_status: bool = False, base_dir: str | Path = ".") -> None:
         super().__init__(rig, [stylus, emg], transport, clock=clock, out=out, json_status=json_status)
-        self.note = EventOut(out, True, self.role)  # the arm daemons' events are JSON lines in either output mode
         cfg = self.cfg
         self.emg = emg
         self.stylus = stylus

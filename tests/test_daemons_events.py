@@ -1,0 +1,34 @@
+"""Daemon events follow the output mode: short readable lines by default, one JSON object per line with
+``--json`` (the same for the hand and the arm daemons)."""
+from __future__ import annotations
+
+import json
+import os
+
+from teleimpedance.runtime.daemons.common import EventOut, StatusWriter
+
+
+def _written(json_status: bool) -> list[str]:
+    r, w = os.pipe()
+    try:
+        note = EventOut(StatusWriter(w), json_status, "follower")
+        note("presence", "master appeared", role="master", present=True, t_ns=5)
+        note("mode", "mode error (hand gone)", mode="error", reason="device_error", t_ns=6)
+        os.close(w)
+        return os.read(r, 4096).decode().splitlines()
+    finally:
+        os.close(r)
+
+
+def test_plain_mode_writes_readable_lines():
+    assert _written(False) == ["follower: master appeared", "follower: mode error (hand gone)"]
+
+
+def test_json_mode_writes_one_event_object_per_line():
+    events = [json.loads(line) for line in _written(True)]
+    assert events == [{"event": "presence", "role": "master", "present": True, "t_ns": 5},
+                      {"event": "mode", "mode": "error", "reason": "device_error", "t_ns": 6}]
+
+
+def test_without_a_writer_events_go_nowhere_and_do_not_fail():
+    EventOut(None, True, "master")("presence", "follower appeared", role="follower")
