@@ -5,7 +5,7 @@ What must hold (on top of the contract in ``runtime/hal/hand.py``):
   flexion in rad from fully open (fingers 157.7°, thumb bend 66.6°, thumb rotation 75°, devices.md §2.4).
 - Forces are the fingertip touch sensors in N (little, ring, middle, index, thumb); the thumb-rotation entry
   is always 0 (the sim has no load sensor on that axis, so force limits never stop it).
-- ``max_force`` is the Inspire's FORCE_SET ceiling (1000 g on the fingers, 1500 g on the thumb, in N);
+- ``max_force`` is the Inspire's FORCE_SET ceiling (1000 g on every channel, in N, like the real driver);
   ``max_speed`` is a full stroke in 0.8 s (SPEED_SET 1000).
 - A command with ``torques`` runs the hand in torque mode: the motors apply exactly the (clipped) torques until
   the next command. Otherwise the :class:`Firmware` runs position mode: each DOF's reference moves toward the
@@ -30,8 +30,10 @@ from teleimpedance.hal_sim.world import SimWorld
 from teleimpedance.runtime.hal import DeviceFault, DexterousHand, HandCommand, HandState, JointLimits
 
 GRAM_N = 9.80665e-3
-#: FORCE_SET ceilings (devices.md §2.4): 1000 g on the fingers, 1500 g on the thumb channels.
-MAX_FORCE_N = np.array([1000, 1000, 1000, 1000, 1500, 1500]) * GRAM_N
+#: FORCE_SET ceiling (devices.md §2.4): 1000 g on every channel, the register table's range and what the real
+#: driver enforces (the qs-wq document's 1500 g for the thumb is unverified), so a command means the same force
+#: in simulation and on the hand.
+MAX_FORCE_N = np.full(6, 1000.0) * GRAM_N
 #: SPEED_SET 1000 moves a DOF through its full stroke in about 0.8 s unloaded.
 FULL_STROKE_S = 0.8
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from teleimpedance.drivers.inspire import units as inspire_units
 from teleimpedance.hal_sim.hand import SimHand
 from teleimpedance.runtime.clock import VirtualClock
 from teleimpedance.runtime.hal import HandCommand, create, flags
@@ -35,8 +36,9 @@ def test_ranges_units_and_limits_follow_the_inspire_register_map():
     # devices.md §2.4: fingers 19°–176.7°, thumb bend -13°–53.6°, thumb rotation 90°–165°, from fully open.
     np.testing.assert_allclose(hand.limits.lower, 0.0)
     np.testing.assert_allclose(hand.limits.upper, np.array([157.7, 157.7, 157.7, 157.7, 66.6, 75.0]) * DEG)
-    # FORCE_SET ceilings 1000 g (fingers) and 1500 g (thumb), 1 g = 9.80665 mN.
-    np.testing.assert_allclose(hand.max_force, [9.80665] * 4 + [14.709975] * 2)
+    # FORCE_SET ceiling 1000 g on every channel, 1 g = 9.80665 mN: the same as the real driver's
+    np.testing.assert_allclose(hand.max_force, [9.80665] * 6)
+    np.testing.assert_allclose(hand.max_force, inspire_units.MAX_FORCE_N)
     # SPEED_SET 1000: a full stroke in 0.8 s.
     np.testing.assert_allclose(hand.max_speed, hand.limits.upper / 0.8)
     np.testing.assert_allclose(hand.max_torque, [0.5, 0.5, 0.5, 0.5, 0.8, 0.6])
