@@ -171,7 +171,11 @@ def vibrate(kind: int) -> bytes:
 
 
 def deep_sleep() -> bytes:
-    """``04 00``: the closest thing to power-off; the armband then needs a USB plug-in to wake."""
+    """``04 00``: the closest thing to power-off (pyomyo, myo-raw PR #23).
+
+    How the armband wakes from deep sleep is not documented in the sources (devices.md §1.4); do not send
+    this unless someone can reach the armband to wake it (plugging in USB is the usual guess, unverified).
+    """
     return _frame(Command.DEEP_SLEEP)
 
 
