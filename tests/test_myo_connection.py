@@ -149,19 +149,25 @@ def test_random_drops_are_counted_exactly_when_no_run_reaches_four():
     run(main())
 
 
-def test_corrupt_notifications_are_counted_and_dropped():
+@pytest.mark.parametrize(("lost", "corrupted", "dropped"), [
+    ((1, 2), (1, 2), 0),  # both notifications arrive damaged: corrupt twice, no loss
+    ((1, 2), (2,), 1),  # the first never arrives, the second arrives damaged: one of each
+])
+def test_each_lost_notification_is_counted_once_under_its_cause(lost, corrupted, dropped):
     async def main():
         fake, conn = make()
         await conn.start()
-        fake.advance(0.05)
-        fake.inject(P.EMG_DATA[1], bytes(15))
-        fake.inject(P.EMG_DATA[2], bytes(17))
+        fake.advance(0.05)  # notifications 0..4 (EMG0..3, EMG0): samples 0..9
+        fake.drop_next(len(lost))  # the armband's next notifications (on EMG1, EMG2) never reach us intact...
+        for index in corrupted:  # ...some of them reach us damaged instead, on their own characteristic
+            fake.inject(P.EMG_DATA[index], bytes(15 if index == 1 else 17))
         fake.inject(P.IMU_DATA, bytes(19))
-        fake.advance(0.05)
+        fake.advance(0.05)  # notifications 5..9: 5 and 6 are the lost ones
         _, rows = conn.take_samples()
-        assert conn.stats.corrupt_notifications == 2 and conn.stats.corrupt_imu == 1
-        assert CountingSource.index_of(rows).tolist() == list(range(20))
-        assert conn.stats.dropped_notifications == 0
+        assert conn.stats.corrupt_notifications == len(corrupted) and conn.stats.corrupt_imu == 1
+        assert conn.stats.dropped_notifications == dropped
+        assert conn.stats.dropped_notifications + conn.stats.corrupt_notifications == fake.log.notifications_dropped
+        assert CountingSource.index_of(rows).tolist() == list(range(10)) + list(range(14, 20))
 
     run(main())
 

@@ -11,6 +11,8 @@ What must hold:
   repeats the whole setup: the armband forgets its mode when the link drops (devices.md §1.5).
 - ``take_samples()`` returns every EMG sample received since the previous call exactly once, in arrival order,
   with non-decreasing timestamps. Wrong-length notifications are counted and dropped, never delivered.
+- Every lost EMG notification is counted once, under its cause: ``corrupt_notifications`` (it arrived damaged)
+  or ``dropped_notifications`` (it never arrived; inferred, see :class:`ArrivalTracker`).
 - Lost notifications are counted by the round-robin rule (see :class:`ArrivalTracker`).
 - Reconnects back off exponentially (``Backoff``) and never raise out of :meth:`supervise`.
 """
@@ -272,12 +274,14 @@ class MyoConnection:
     # ---------------------------------------------------------- notifications
     def _on_emg(self, index: int, _sender, data) -> None:
         now = self._clock()
+        # A corrupt notification still arrived on ``index``: it moves the rotation on (else the rule would count
+        # it again as lost), and the notifications missing before it are losses like any others.
+        self.stats.dropped_notifications += self._tracker.arrived(index)
         try:
             pair = P.parse_emg(data)
         except P.MyoProtocolError:
             self.stats.corrupt_notifications += 1
             return
-        self.stats.dropped_notifications += self._tracker.arrived(index)
         if self._last_emg_ns is not None and now - self._last_emg_ns > self.long_gap_ns:
             self.stats.long_gaps += 1
         self._last_emg_ns = now
