@@ -34,9 +34,10 @@ def run(coro):
     return asyncio.run(coro)
 
 
-def make(**fake_kwargs):
+def make(round_robin=True, **fake_kwargs):
+    """A session on the fake armband, which rotates strictly, with the rotation rule on unless asked otherwise."""
     fake = FakeMyoClient(CountingSource(), **fake_kwargs)
-    conn = MyoConnection(fake, clock=fake.now_ns)
+    conn = MyoConnection(fake, clock=fake.now_ns, round_robin=round_robin)
     return fake, conn
 
 
@@ -133,6 +134,22 @@ def test_loss_of_a_whole_round_is_invisible_to_the_pattern_but_shows_as_a_long_g
         assert conn.stats.dropped_notifications == 0
         assert conn.stats.long_gaps == 1
         assert np.max(np.diff(stamps)) == 125_000_000  # the gap is in the stamps: 24 samples + 1 period
+
+    run(main())
+
+
+def test_the_rotation_rule_is_off_by_default_so_nothing_is_inferred():
+    async def main():
+        fake = FakeMyoClient(CountingSource(), drop_every=3)
+        conn = MyoConnection(fake, clock=fake.now_ns)  # devices.md §1.6: do not assume strict rotation
+        await conn.start()
+        fake.advance(1.01)
+        fake.drop_next(12)  # 120 ms of silence still shows as a long gap
+        fake.advance(0.3)
+        assert fake.log.notifications_dropped > 40
+        assert conn.stats.dropped_notifications == 0
+        assert conn.stats.long_gaps == 1
+        assert conn.stats.samples == 2 * fake.log.notifications_sent
 
     run(main())
 

@@ -120,8 +120,9 @@ def test_two_processes_lose_nothing_at_well_above_1_khz():
 
 
 # ------------------------------------------------------------------------------------ MyoSensor + host
-def make_sensor(**client_options):
-    return create("emg", "myo", client=FAKE, client_options=client_options, connect_timeout_s=20.0)
+def make_sensor(round_robin=False, **client_options):
+    return create("emg", "myo", client=FAKE, client_options=client_options, connect_timeout_s=20.0,
+                  round_robin=round_robin)
 
 
 def read_for(sensor, seconds: float):
@@ -134,7 +135,7 @@ def read_for(sensor, seconds: float):
 
 
 def test_myo_sensor_streams_from_the_fake_host_and_reports_status():
-    sensor = make_sensor(drop_every=5)
+    sensor = make_sensor(round_robin=True, drop_every=5)  # the fake rotates strictly: the rule holds for it
     try:
         sensor.configure()
         assert sensor.link_up
@@ -150,7 +151,7 @@ def test_myo_sensor_streams_from_the_fake_host_and_reports_status():
         assert 0 <= now - stamps[-1] < 200_000_000  # stamps are CLOCK_MONOTONIC, the control process's clock
         status = sensor.status()
         assert status["host_state"] == "streaming" and status["firmware"] == (1, 5, 1970, 2)
-        assert status["battery_percent"] == 87
+        assert status["battery_percent"] == 87 and status["drop_rule"] == "round-robin (inferred)"
         sensor.read()  # fault counters are brought up to date on read (the host keeps counting meanwhile)
         after = sensor.status()["dropped_notifications"]
         assert 0 < status["dropped_notifications"] <= sensor.faults["dropped_notification"] <= after

@@ -13,7 +13,8 @@ What must hold:
   with non-decreasing timestamps. Wrong-length notifications are counted and dropped, never delivered.
 - Every lost EMG notification is counted once, under its cause: ``corrupt_notifications`` (it arrived damaged)
   or ``dropped_notifications`` (it never arrived; inferred, see :class:`ArrivalTracker`).
-- Lost notifications are counted by the round-robin rule (see :class:`ArrivalTracker`).
+- Lost notifications are counted by the round-robin rule (see :class:`ArrivalTracker`) only when it is switched
+  on (``round_robin=True``); off by default, because the rotation is not documented (devices.md §1.6).
 - Reconnects back off exponentially (``Backoff``) and never raise out of :meth:`supervise`.
 """
 from __future__ import annotations
@@ -55,7 +56,7 @@ class Backoff:
 class ConnectionStats:
     notifications: int = 0  # valid EMG notifications
     samples: int = 0  # EMG samples delivered to the buffer
-    dropped_notifications: int = 0  # inferred by the round-robin rule
+    dropped_notifications: int = 0  # inferred by the round-robin rule; always 0 while it is off (the default)
     corrupt_notifications: int = 0  # wrong length / not bytes, dropped
     long_gaps: int = 0  # silences longer than ``long_gap_s`` while streaming
     imu_samples: int = 0
@@ -83,13 +84,17 @@ class ArrivalTracker:
     ``j`` means ``(j - i - 1) % 4`` notifications were lost in between. Limits, stated rather than hidden:
     a loss of a whole multiple of 4 consecutive notifications leaves the pattern intact and is invisible here
     (it shows as a gap in the timestamps and in ``long_gaps``); the first notification after a (re)connect only
-    sets the phase. myohw.h does not document the interleaving (devices.md §1.6): if a device does not rotate,
-    construct the tracker with ``round_robin=False`` and the count stays 0.
+    sets the phase.
+
+    Off by default (``round_robin=False``, the count stays 0): myohw.h does not document the interleaving and
+    devices.md §1.6 says not to assume strict rotation. On a device that does not rotate the rule would count
+    up to 3 phantom losses per notification. Switch it on for an armband seen to rotate; the count is then an
+    inference, not an observation.
     """
 
     __slots__ = ("round_robin", "_last")
 
-    def __init__(self, round_robin: bool = True) -> None:
+    def __init__(self, round_robin: bool = False) -> None:
         self.round_robin = round_robin
         self._last: int | None = None
 
@@ -119,7 +124,7 @@ class MyoConnection:
         stall_timeout_s: float = 1.0,
         long_gap_s: float = 0.1,
         max_buffered_samples: int = 4000,
-        round_robin: bool = True,
+        round_robin: bool = False,
     ) -> None:
         self.client = client
         self._clock = clock

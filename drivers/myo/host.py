@@ -44,7 +44,7 @@ class HostConfig:
     scan_timeout_s: float = 10.0
     connect_timeout_s: float = 20.0
     imu: bool = True
-    round_robin: bool = True
+    round_robin: bool = False
     stall_timeout_s: float = 1.0
     backoff_initial_s: float = 0.5
     backoff_max_s: float = 10.0

@@ -8,8 +8,9 @@ and never starts a thread, so it is safe on the control loop.
 What must hold:
 - Samples are int8 counts delivered as float64, every one exactly once and in arrival order; samples at
   -128 or 127 are flagged saturated by the HAL base.
-- The host's counters become device faults: ``dropped_notification``, ``corrupt_notification``,
-  ``ring_overrun`` (the consumer was lapped), counted as deltas so nothing is counted twice.
+- The host's counters become device faults: ``dropped_notification`` (inferred, and only with
+  ``round_robin = true``), ``corrupt_notification``, ``ring_overrun`` (the consumer was lapped), counted as
+  deltas so nothing is counted twice.
 - A host that stops heart-beating for ``host_timeout_s`` puts the device in ``error`` and ``read()`` raises
   :class:`DeviceUnavailable`; a lost armband while the host reconnects is *not* an error: reads return no
   samples and :attr:`link_up` is false (the stiffness task holds, then ramps to its safe value).
@@ -66,7 +67,7 @@ class MyoSensor(EmgSensor):
         host_timeout_s: float = 2.0  # heartbeat age after which the host counts as dead
         ring_capacity: int = 8192  # samples (41 s at 200 Hz)
         imu: bool = True
-        round_robin: bool = True  # gap rule for dropped-notification counting (docs/emg.md)
+        round_robin: bool = False  # infer dropped notifications from a strict EMG0..3 rotation (docs/emg.md)
         stall_timeout_s: float = 1.0
         backoff_initial_s: float = 0.5
         backoff_max_s: float = 10.0
@@ -144,8 +145,14 @@ class MyoSensor(EmgSensor):
         return ring is not None and int(ring.header["host_state"]) == HostState.STREAMING
 
     def status(self) -> dict:
-        """Host state, counters, battery and firmware (for status displays; not for the loop)."""
-        return self._ring.status() if self._ring is not None else {"host_state": "not running"}
+        """Host state, counters, battery and firmware (for status displays; not for the loop).
+
+        ``drop_rule`` says how ``dropped_notifications`` was obtained: ``"round-robin (inferred)"``, or ``"off"``
+        (the count stays 0; losses show only as ``long_gaps`` and as gaps in the stamps).
+        """
+        if self._ring is None:
+            return {"host_state": "not running"}
+        return {**self._ring.status(), "drop_rule": "round-robin (inferred)" if self.settings.round_robin else "off"}
 
     def _read_raw(self):
         ring = self._ring
