@@ -61,10 +61,14 @@ class LoopCounters:
     missed_deadlines: int = 0  # wake-ups a whole period or more late
     skipped_periods: int = 0  # base periods skipped by either of the above
     gc_collections: int = 0  # collections run in slack time
+    gc_full_collections: int = 0  # of those, collections of generation 1 or 2 (cycles that outlived gen 0)
     start_ns: int = 0
     first_wake_ns: int = 0
     last_wake_ns: int = 0
     last_wake_index: int = 0
+    first_wake_index: int = 0
+    # least-squares fit of wake-up lateness (ns) against the tick index: n, Σx, Σy, Σx², Σxy (exact ints)
+    fit: list = field(default_factory=lambda: [0, 0, 0, 0, 0])
     stop_reason: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -98,6 +102,7 @@ class Scheduler:
         self.overhead = TimingStat("overhead")
         self.counters = LoopCounters()
         self.running = False
+        self._ran = False
 
     # ---------------------------------------------------------------- building
     def add_task(self, task: Task | Callable[[int, float], None], rate_hz: float | None = None,
@@ -140,7 +145,14 @@ class Scheduler:
 
     # ---------------------------------------------------------------- running
     def run(self, duration_s: float | None = None, cycles: int | None = None) -> LoopCounters:
-        """Run until ``cycles`` ticks, ``duration_s`` of clock time, a stop request or Ctrl-C."""
+        """Run until ``cycles`` ticks, ``duration_s`` of clock time, a stop request or Ctrl-C.
+
+        A scheduler runs once: its grid, counters and statistics describe that run (a second call raises
+        ``RuntimeError``; build a new scheduler).
+        """
+        if self._ran:
+            raise RuntimeError(f"scheduler {self.name!r} has already run; create a new Scheduler for another run")
+        self._ran = True
         clock = self.clock
         now = clock.now_ns
         exec_now = clock.exec_ns
@@ -153,6 +165,8 @@ class Scheduler:
         c = self.counters
         stop = self._stop
         gc_slack = self.gc_policy == "slack" and not getattr(clock, "virtual", False)
+        gc_thresholds = gc.get_threshold()
+        fit = c.fit
 
         for e in entries:
             start = getattr(e.task, "start", None)
@@ -173,8 +187,14 @@ class Scheduler:
         last_wake = None
         self.running = True
         failure: TaskFailed | None = None
+        t_tick = None
+        work = 0
         try:
             while not stop.is_set():
+                if t_tick is not None:  # the previous tick, up to here: all of the loop's work but the sleep
+                    spent = exec_now() - t_tick
+                    tick_t.execution.record(spent)
+                    overhead.record(spent - work)
                 sleep_until(deadline)
                 wake = now()
                 t_tick = exec_now()
@@ -191,7 +211,14 @@ class Scheduler:
                     tick_t.period.record(wake - last_wake)
                 else:
                     c.first_wake_ns = wake
+                    c.first_wake_index = index
                 last_wake = wake
+                late = wake - deadline  # after a skip, lateness against this tick's own deadline
+                fit[0] += 1
+                fit[1] += index
+                fit[2] += late
+                fit[3] += index * index
+                fit[4] += index * late
 
                 for e in entries:
                     if index < e.next_due:
@@ -229,7 +256,13 @@ class Scheduler:
                     e.next_due = nxt
 
                 for hook in hooks:
-                    hook(wake)
+                    try:
+                        hook(wake)
+                    except BaseException as exc:
+                        if isinstance(exc, KeyboardInterrupt):
+                            raise
+                        failure = TaskFailed(f"hook {getattr(hook, '__qualname__', repr(hook))}", exc)
+                        raise failure from exc
 
                 end = now()
                 tick_t.runs += 1
@@ -245,14 +278,22 @@ class Scheduler:
                     c.skipped_periods += k
                     index += k
                     deadline += k * period
-                elif gc_slack and deadline - end > self.gc_slack_ns and gc.get_count()[0] > 700:
-                    gc.collect(0)
-                    c.gc_collections += 1
+                elif gc_slack and deadline - end > self.gc_slack_ns:
+                    counts = gc.get_count()
+                    if counts[0] > gc_thresholds[0]:
+                        # the oldest generation due, as the automatic collector would pick it: cycles that
+                        # survive a gen-0 collection are still collected later (after gc.freeze() the
+                        # generations hold only what the loop allocated, so this stays short)
+                        gen = 2 if counts[2] >= gc_thresholds[2] else 1 if counts[1] >= gc_thresholds[1] else 0
+                        gc.collect(gen)
+                        c.gc_collections += 1
+                        c.gc_full_collections += gen > 0
 
                 if cycles is not None and c.ticks >= cycles:
                     self.request_stop(f"{cycles} cycles done")
                 elif end_ns is not None and deadline >= end_ns:
                     self.request_stop(f"{duration_s:g} s done")
+            if t_tick is not None:
                 spent = exec_now() - t_tick
                 tick_t.execution.record(spent)
                 overhead.record(spent - work)
@@ -290,18 +331,18 @@ class Scheduler:
 
     # ---------------------------------------------------------------- reading
     def drift_ppm(self) -> float:
-        """Cumulative schedule drift from the first to the last tick, in ppm of the elapsed time.
+        """Schedule drift in ppm: the least-squares slope of wake-up lateness against the tick index, over the
+        period.
 
-        ``(actual − nominal) / nominal`` with actual = last wake − first wake and nominal = ticks of the grid
-        between them × period: a constant wake-up latency cancels out, an accumulating error (a relative-sleep
-        loop) does not.
+        A loop on absolute deadlines has a flat lateness (0 ppm however late it wakes, and one late first or last
+        wake-up barely moves the fit); a relative-sleep loop's lateness grows by its overshoot every tick (e.g.
+        60 µs per 1 ms tick is +60 000 ppm). 0 with fewer than two ticks.
         """
-        c = self.counters
-        nominal = c.last_wake_index * self.period_ns
-        if nominal <= 0:
+        n, sx, sy, sxx, sxy = self.counters.fit
+        den = n * sxx - sx * sx
+        if n < 2 or den == 0:
             return 0.0
-        actual = c.last_wake_ns - c.first_wake_ns
-        return (actual - nominal) / nominal * 1e6
+        return (n * sxy - sx * sy) / den / self.period_ns * 1e6
 
     def snapshot(self) -> dict:
         """Everything measured so far, as plain data (µs for durations). Safe to call from another thread."""
@@ -316,6 +357,7 @@ class Scheduler:
             "missed_deadlines": c.missed_deadlines,
             "skipped_periods": c.skipped_periods,
             "gc_collections": c.gc_collections,
+            "gc_full_collections": c.gc_full_collections,
             "drift_ppm": self.drift_ppm(),
             "stop_reason": c.stop_reason,
             "tick": self.tick_timing.snapshot(),

@@ -6,17 +6,24 @@ One :class:`TimingStat` keeps, for a stream of durations in integer nanoseconds:
   placed in a bucket at most 1/256 ≈ 0.4 % wide, relative), from which p50/p99/p99.9 are read.
 
 Recording costs a handful of integer operations and never allocates, so it can run on the control loop.
-Reading (:meth:`TimingStat.snapshot`) copies the bucket list, which the GIL makes atomic with respect to the
-loop's increments: another thread can read while the loop runs, without a lock and without stalling it.
+Reading (:meth:`TimingStat.snapshot`) sums the buckets in 34 groups of 256 with the built-in ``sum`` and
+then bisects the cumulative group counts and the 256 buckets of the group that holds each percentile: about
+70 µs per statistic
+(converting the list to a numpy array for a cumulative sum cost ~400 µs). Counting the groups while recording
+would make reading cheaper still but cost every record ~110 ns more, on the loop. Reading takes no lock: another thread may read while
+the loop records, and a snapshot may then be off by the sample or two recorded meanwhile. Such a reader still
+holds the GIL while it computes, so it delays the loop by about that long; the daemons therefore read the
+scheduler's statistics only at exit and keep cheap windows for their status lines.
 Percentiles are the midpoint of the bucket holding the requested rank, clamped to [min, max], so their error
 is at most half a bucket (≤ 0.2 %) and p100 is exactly the max.
 """
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass
+from itertools import accumulate
 
-import numpy as np
 
 SUB_BITS = 8
 SUB_COUNT = 1 << SUB_BITS  # 256 sub-buckets per power of two
@@ -106,18 +113,35 @@ class TimingStat:
             shift = value_ns.bit_length() - SUB_BITS - 1
             self.buckets[(shift << SUB_BITS) + (value_ns >> shift)] += 1
 
+    def _cumulative_groups(self) -> list[int]:
+        b = self.buckets
+        return list(accumulate(sum(b[g:g + SUB_COUNT]) for g in range(0, N_BUCKETS, SUB_COUNT)))
+
     def snapshot(self) -> StatSnapshot:
-        buckets = self.buckets[:]  # atomic under the GIL
         n, total, total_sq, lo, hi = self.count, self.total, self.total_sq, self.min, self.max
-        n_hist = sum(buckets)  # the bucket copy may hold a sample or two fewer/more than the counters
+        cum_groups = self._cumulative_groups()
+        n_hist = cum_groups[-1]  # may differ by a sample or two from the counters while the loop records
         if n == 0 or n_hist == 0:
             return StatSnapshot(0, 0.0, 0.0, 0, 0, 0.0, 0.0, 0.0, self.negative)
         mean = total / n
         var = max(total_sq / n - mean * mean, 0.0)
-        cum = np.cumsum(np.array(buckets, dtype=np.int64))
-        p50, p99, p999 = (_percentile(cum, n_hist, q, lo, hi) for q in (0.50, 0.99, 0.999))
+        p50, p99, p999 = (self._percentile(cum_groups, q, lo, hi) for q in (0.50, 0.99, 0.999))
         return StatSnapshot(count=n, mean=mean, std=math.sqrt(var), min=lo, max=hi, p50=p50, p99=p99, p999=p999,
                             negative=self.negative)
+
+    def _percentile(self, cum_groups: list[int], q: float, lo: int, hi: int) -> float:
+        """Percentile ``q`` from the cumulative group counts: the group holding the rank, then the bucket in it."""
+        n = cum_groups[-1]
+        rank = max(1, math.ceil(q * n))
+        g = bisect_left(cum_groups, rank)
+        first = g << SUB_BITS
+        before = cum_groups[g - 1] if g else 0
+        cum = list(accumulate(self.buckets[first:first + SUB_COUNT]))
+        # min(): a bucket recorded after the group sums were taken may leave the rank just past this group
+        i = first + min(bisect_left(cum, rank - before), SUB_COUNT - 1)
+        low, high = bucket_bounds(i)
+        mid = low if high - low == 1 else (low + high - 1) / 2
+        return float(min(max(mid, lo), hi))
 
     def histogram(self) -> list[tuple[int, int, int]]:
         """Non-empty buckets as ``(low_ns, high_ns, count)``, ascending (for plots and summaries)."""
@@ -125,19 +149,8 @@ class TimingStat:
         return [(*bucket_bounds(i), c) for i, c in enumerate(buckets) if c]
 
     def percentile(self, q: float) -> float:
-        cum = np.cumsum(np.array(self.buckets[:], dtype=np.int64))
-        return _percentile(cum, int(cum[-1]), q, self.min, self.max) if cum[-1] else 0.0
-
-
-def _percentile(cum: np.ndarray, n: int, q: float, lo: int, hi: int) -> float:
-    """Percentile ``q`` from the cumulative bucket counts ``cum``."""
-    rank = max(1, math.ceil(q * n))
-    i = int(np.searchsorted(cum, rank))  # first bucket whose cumulative count reaches rank
-    if i >= len(cum):
-        return float(hi)
-    low, high = bucket_bounds(i)
-    mid = low if high - low == 1 else (low + high - 1) / 2
-    return float(min(max(mid, lo), hi))
+        cum_groups = self._cumulative_groups()
+        return self._percentile(cum_groups, q, self.min, self.max) if cum_groups[-1] else 0.0
 
 
 class TaskTiming:

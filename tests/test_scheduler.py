@@ -231,3 +231,74 @@ def test_threshold_warnings_name_the_slowest_task_and_the_knob():
     assert len(lines) == 1
     assert "heavy" in lines[0] and "warn_execution_us" in lines[0]
     assert threshold_warnings(s.snapshot(), 200, 500) == []
+
+
+class RelativeSleepClock(VirtualClock):
+    """Sleeps ``overshoot_ns`` past every deadline (a timer that always wakes late by the same amount)."""
+
+    def __init__(self, overshoot_ns):
+        super().__init__()
+        self.overshoot_ns = overshoot_ns
+
+    def sleep_until(self, deadline_ns):
+        super().sleep_until(deadline_ns)
+        self.advance(self.overshoot_ns)
+
+
+def test_drift_is_the_slope_of_lateness_so_a_late_first_or_last_wake_barely_moves_it():
+    for at in (0, 999 * MS):  # the first or the last of 1000 ticks wakes 0.5 ms late
+        s = Scheduler(1000, LateClock(at_ns=at, late_ns=MS // 2))
+        s.add_task(Recorder("t", []))
+        s.run(cycles=1000)
+        # the least-squares slope of one outlier among 1000 flat samples: 0.5 ms · 3/1000 / 1 ms ≈ ±1.5 ppm · 10³
+        assert abs(s.drift_ppm()) < 1600
+    s = Scheduler(1000, RelativeSleepClock(overshoot_ns=30_000))
+    s.add_task(Recorder("t", []))
+    s.run(cycles=100)
+    # absolute deadlines: a constant wake-up latency is not drift
+    assert s.tick_timing.lateness.snapshot().min == 30_000 and s.drift_ppm() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_drift_of_a_loop_whose_lateness_grows_every_tick():
+    class Accumulating(VirtualClock):
+        def sleep_until(self, deadline_ns):
+            super().sleep_until(deadline_ns)
+            self.advance(self.wakes * 2_000)  # 2 µs more late on every tick: +2000 ppm
+            self.wakes += 1
+    clock = Accumulating()
+    clock.wakes = 0
+    s = Scheduler(1000, clock)
+    s.add_task(Recorder("t", []))
+    s.run(cycles=200)
+    assert s.drift_ppm() == pytest.approx(2000.0, rel=1e-9)
+
+
+def test_a_raising_hook_stops_the_loop_like_a_raising_task():
+    clock, s = make()
+    hand = MemoryHand(clock=clock.now_ns)
+    hand.configure()
+    hand.activate()
+    rec = Recorder("t", [])
+    s.add_task(rec)
+    s.attach_devices([hand])
+
+    def world_step(now_ns):
+        if now_ns == 3 * MS:
+            raise FloatingPointError("simulation diverged")
+
+    s.add_hook(world_step)
+    with pytest.raises(TaskFailed) as info:
+        s.run(cycles=10)
+    assert "world_step" in info.value.task and isinstance(info.value.__cause__, FloatingPointError)
+    assert rec.stopped == 1 and hand.state == "inactive"
+    np.testing.assert_allclose(hand.sent[-1].positions, hand.limits.lower)  # the safe action ran
+    assert "simulation diverged" in s.counters.stop_reason
+
+
+def test_a_scheduler_runs_once():
+    clock, s = make()
+    s.add_task(Recorder("t", []))
+    s.run(cycles=3)
+    with pytest.raises(RuntimeError, match="already run"):
+        s.run(cycles=3)
+    assert s.counters.ticks == 3

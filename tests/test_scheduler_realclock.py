@@ -37,3 +37,36 @@ def test_bench_scheduler_reports_the_issue_fields():
     assert set(r["lateness_us"]) >= {"p50", "p99", "p999", "max"}
     assert r["cycles"] + r["skipped_periods"] >= 195
     assert "SCHED_FIFO" in r["rt"] and "applied" in r["rt"]["SCHED_FIFO"]
+
+
+def test_slack_gc_reclaims_cycles_that_outlive_generation_0():
+    import gc
+    import weakref
+
+    class Node:
+        pass
+
+    freed = [0]
+
+    def on_free():
+        freed[0] += 1
+
+    made = [0]
+
+    def make_cycles(now_ns, period_s):
+        for _ in range(50):  # 50 reference cycles per tick, each kept alive only by itself
+            a, b = Node(), Node()
+            a.other, b.other = b, a
+            weakref.finalize(a, on_free)
+            made[0] += 1
+
+    sched = Scheduler(1000, RealClock(), gc_policy="slack")
+    sched.add_task(make_cycles, name="cycles")
+    try:
+        sched.run(duration_s=0.5)
+        freed_in_loop = freed[0]
+    finally:
+        gc.collect()
+    assert sched.counters.gc_collections > 0 and sched.counters.gc_full_collections > 0
+    # gen-0-only collection left ~98 % of such cycles behind; collecting the generation that is due frees them
+    assert freed_in_loop > 0.8 * made[0]

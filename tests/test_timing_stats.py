@@ -72,3 +72,18 @@ def test_snapshot_from_another_thread_while_recording():
     assert seen == sorted(seen)  # counts only grow
     final = st.snapshot()
     assert final.count == 200_000 and final.min == 1000 and final.max == 1099
+
+
+def test_grouped_percentiles_pick_the_same_bucket_as_a_full_cumulative_scan():
+    rng = np.random.default_rng(7)
+    for scale in (100, 20_000, 3_000_000):  # linear region, µs, ms: ranks land in many different groups
+        values = rng.exponential(scale, size=5_000).astype(np.int64)
+        st = TimingStat()
+        for v in values:
+            st.record(int(v))
+        cum = np.cumsum(np.array(st.buckets, dtype=np.int64))
+        for q in (0.001, 0.25, 0.5, 0.9, 0.99, 0.999, 1.0):
+            i = int(np.searchsorted(cum, max(1, int(np.ceil(q * len(values))))))
+            low, high = bucket_bounds(i)
+            expected = low if high - low == 1 else (low + high - 1) / 2
+            assert st.percentile(q) == min(max(expected, values.min()), values.max())
