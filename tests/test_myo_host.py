@@ -15,7 +15,10 @@ import pytest
 from teleimpedance.drivers.myo.ring import EmgRing, HostState
 from teleimpedance.runtime.hal import DeviceUnavailable, create
 
+from tests.myo_crash_client import CRASH_MESSAGE
+
 FAKE = "teleimpedance.hal_sim.myo_ble:host_client"
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # where the host imports tests.* from
 
 
 def rows(start: int, n: int) -> np.ndarray:
@@ -207,20 +210,68 @@ def test_configure_fails_with_a_next_step_when_no_armband_streams():
     sensor.finalize()
 
 
-def test_a_dead_host_puts_the_sensor_in_error_and_reads_raise():
-    sensor = create("emg", "myo", client=FAKE, host_timeout_s=0.3)
+def read_until_unavailable(sensor, timeout_s: float = 10.0) -> tuple[DeviceUnavailable, int]:
+    """Read every 10 ms until a read raises; return the error and how many reads went through before it."""
+    deadline = time.monotonic() + timeout_s
+    reads = 0
+    while time.monotonic() < deadline:
+        try:
+            sensor.read()
+        except DeviceUnavailable as exc:
+            return exc, reads
+        reads += 1
+        time.sleep(0.01)
+    raise AssertionError(f"read() still succeeded {timeout_s} s after the host died ({reads} reads)")
+
+
+def test_a_host_that_crashes_is_detected_on_the_next_read_with_its_reason(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [ROOT, os.environ.get("PYTHONPATH")])))
+    trigger = tmp_path / "crash"
+    sensor = create("emg", "myo", client="tests.myo_crash_client:crashing_client",
+                    client_options={"trigger": str(trigger)}, host_timeout_s=60.0)  # the heartbeat cannot tell
+    try:
+        sensor.configure()
+        assert sum(len(b.samples) for b in read_for(sensor, 0.1)) > 0
+        trigger.touch()
+        sensor._process.wait(timeout=10)  # the host noticed, set "failed" and exited
+        exc, reads = read_until_unavailable(sensor)
+        assert reads == 0  # the very next read raises, not one host_timeout_s later
+        assert "failed" in str(exc) and CRASH_MESSAGE in str(exc) and "exit code 1" in str(exc)
+        assert "call configure()" in str(exc)
+        assert sensor.state == "error" and sensor.error_reason == str(exc)
+    finally:
+        sensor.finalize()
+
+
+def test_a_killed_host_is_detected_on_the_next_read_and_configure_restarts_it():
+    sensor = create("emg", "myo", client=FAKE, host_timeout_s=60.0)
     try:
         sensor.configure()
         assert len(read_for(sensor, 0.1)) > 0
         sensor._process.send_signal(signal.SIGKILL)  # our own child, by handle
         sensor._process.wait(timeout=5)
-        time.sleep(0.4)
-        with pytest.raises(DeviceUnavailable, match="stopped responding"):
-            sensor.read()
+        exc, reads = read_until_unavailable(sensor)
+        assert reads == 0 and "exited: killed by signal 9" in str(exc)
         assert sensor.state == "error"
         sensor.configure()  # recovery: a fresh host
         assert sensor.state == "inactive" and sensor.link_up
     finally:
+        sensor.finalize()
+
+
+def test_a_hung_host_is_detected_by_its_heartbeat():
+    sensor = create("emg", "myo", client=FAKE, host_timeout_s=0.3)
+    process = None
+    try:
+        sensor.configure()
+        process = sensor._process
+        process.send_signal(signal.SIGSTOP)  # alive but not running: only the heartbeat shows it
+        exc, _ = read_until_unavailable(sensor)
+        assert "stopped responding" in str(exc)
+        assert sensor.state == "error"
+    finally:
+        if process is not None:
+            process.send_signal(signal.SIGCONT)
         sensor.finalize()
 
 

@@ -11,8 +11,9 @@ What must hold:
 - The host's counters become device faults: ``dropped_notification`` (inferred, and only with
   ``round_robin = true``), ``corrupt_notification``, ``ring_overrun`` (the consumer was lapped), counted as
   deltas so nothing is counted twice.
-- A host that stops heart-beating for ``host_timeout_s`` puts the device in ``error`` and ``read()`` raises
-  :class:`DeviceUnavailable`; a lost armband while the host reconnects is *not* an error: reads return no
+- A host that has failed (state ``failed``) or exited puts the device in ``error`` and the next ``read()``
+  raises :class:`DeviceUnavailable` at once, with the host's reason; one that is alive but stops heart-beating
+  for ``host_timeout_s`` (hung) does the same after that timeout; a lost armband while the host reconnects is *not* an error: reads return no
   samples and :attr:`link_up` is false (the stiffness task holds, then ramps to its safe value).
 """
 from __future__ import annotations
@@ -111,10 +112,10 @@ class MyoSensor(EmgSensor):
                 unlinked = True
             if state == HostState.STREAMING:
                 return
-            if state == HostState.FAILED or self._process.poll() is not None:
-                message = self._ring.status()["last_error"] or f"exit code {self._process.poll()}"
+            failure = self._host_failure()
+            if failure is not None:
                 self._shutdown_host()
-                raise DeviceUnavailable(f"{self._name()}: the MYO device host failed: {message}")
+                raise DeviceUnavailable(f"{self._name()}: {failure}")
             if time.monotonic() > deadline:
                 message = self._ring.status()["last_error"]
                 self._shutdown_host()
@@ -137,6 +138,21 @@ class MyoSensor(EmgSensor):
         self._process = None
         self._ring = None
 
+    def _host_failure(self) -> str | None:
+        """Why the host is gone (it set ``failed``, or its process exited), or ``None`` while it runs.
+
+        Cheap enough for every read: one header load and one non-blocking ``waitpid``.
+        """
+        failed = int(self._ring.header["host_state"]) == HostState.FAILED
+        code = self._process.poll()
+        if not failed and code is None:
+            return None
+        reason = (self._ring.status()["last_error"] or "no reason left in the ring") if failed else None
+        if code is not None:
+            exit_text = f"exit code {code}" if code >= 0 else f"killed by signal {-code}"
+            reason = f"{reason} ({exit_text})" if reason else exit_text
+        return f"the MYO device host {'failed' if failed else 'exited'}: {reason}"
+
     # ----------------------------------------------------------------- reads
     @property
     def link_up(self) -> bool:
@@ -158,6 +174,11 @@ class MyoSensor(EmgSensor):
         ring = self._ring
         if ring is None:
             raise DeviceUnavailable(f"{self._name()}: no device host is running; call configure()")
+        failure = self._host_failure()
+        if failure is not None:
+            message = f"{self._name()}: {failure}; call configure() to restart it"
+            self.fail(message)
+            raise DeviceUnavailable(message)
         if time.monotonic_ns() - int(ring.header["heartbeat_ns"]) > self._host_timeout_ns:
             message = (f"{self._name()}: the MYO device host stopped responding "
                        f"(no heartbeat for {self.settings.host_timeout_s:g} s); call configure() to restart it")
