@@ -8,7 +8,7 @@ Steps (each configured in the rig file's ``[rt]`` table; see docs/config.md):
 - ``timer_slack_ns`` (>= 1; 0 = leave alone): ``prctl(PR_SET_TIMERSLACK)``; the default 50 µs slack otherwise
   adds up to 50 µs to every wake-up of a non-RT thread.
 - GC policy (applied by the scheduler, reported here): ``gc.freeze()`` + GC disabled in the loop, collecting
-  generation 0 only in slack time (``slack``), never (``disabled``) or as usual (``normal``).
+  the generation that is due only in slack time (``slack``), never (``disabled``) or as usual (``normal``).
 
 What must hold: nothing is silently skipped. :func:`apply_rt` returns one :class:`RtStep` per step with
 ``applied``, a ``detail`` that says why not, and the ``knob`` (setting) that enables it.
@@ -96,7 +96,7 @@ def gc_step(policy: str) -> RtStep:
     knob = '[rt] gc = "slack" | "disabled"'
     if policy == "normal":
         return RtStep("GC in loop", False, "normal: the collector may run inside a tick", knob)
-    what = "gen-0 collections only in slack time" if policy == "slack" else "never collected during the run"
+    what = "the due generation collected only in slack time" if policy == "slack" else "never collected during the run"
     return RtStep("GC in loop", True, f"gc.freeze() + disabled in the loop, {what}", knob)
 
 
@@ -110,6 +110,14 @@ def apply_rt(*, sched_fifo_priority: int = 0, cpu_affinity: list[int] | None = N
         _fifo(sched_fifo_priority),
         gc_step(gc),
     ]
+
+
+def skipped_rt(reason: str, *, gc: str = "slack", **_requested) -> list[RtStep]:
+    """The report when RT setup is not attempted at all (``--no-rt``, a virtual clock): every step, not applied,
+    with ``reason``. The GC policy is still the scheduler's, so it is reported as configured."""
+    knobs = {"CPU affinity": "[rt] cpu_affinity = [N, ...]", "mlockall": "[rt] mlockall = true",
+             "timer slack": "[rt] timer_slack_ns = 1", "SCHED_FIFO": "[rt] sched_fifo_priority = 1..99"}
+    return [RtStep(name, False, reason, knob) for name, knob in knobs.items()] + [gc_step(gc)]
 
 
 def reset_scheduling() -> None:
