@@ -45,3 +45,9 @@ def test_devices_lists_every_kind():
     assert res.returncode == 0
     for kind in ("hand", "emg", "stylus", "glove", "arm"):
         assert kind in res.stdout
+
+
+def test_bad_bench_arguments_are_bad_usage_exit_2_with_one_line():
+    from teleimpedance.runtime.cli import main
+
+    assert main(["bench", "scheduler", "--hz", "-5"]) == 2

@@ -1,7 +1,9 @@
 """``teleimpedance bench scheduler``: measure the real scheduler on this machine."""
 from __future__ import annotations
 
+import argparse
 import json
+import sys
 
 from ._common import add_command
 
@@ -16,6 +18,7 @@ def add_parser(sub) -> None:
         "scheduler", help="run the scheduler with a synthetic load and report lateness, overruns, drift",
         description="Run the real scheduler for --seconds at --hz with a task that burns --load-us µs per tick.",
         epilog="example:\n  teleimpedance bench scheduler --hz 1000 --seconds 10 --load-us 200 --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     s.add_argument("--hz", type=float, default=1000.0, help="base rate (default 1000)")
     s.add_argument("--seconds", type=float, default=5.0, help="duration (default 5)")
@@ -33,7 +36,8 @@ def _scheduler(args) -> int:
     from ..report import print_timing
 
     if args.hz <= 0 or args.seconds <= 0 or args.load_us < 0:
-        raise SystemExit("teleimpedance bench scheduler: --hz and --seconds must be > 0, --load-us >= 0")
+        print("teleimpedance bench scheduler: --hz and --seconds must be > 0, --load-us >= 0", file=sys.stderr)
+        return 2  # bad usage
     result = run_scheduler_bench(args.hz, args.seconds, args.load_us, fifo=args.fifo, cpus=args.cpu,
                                  spin_us=args.spin_us, gc=args.gc)
     snapshot = result.pop("snapshot")
