@@ -4,6 +4,10 @@ What must hold:
 - Fingers are the hand's five fingertips in Inspire order: little, ring, middle, index, thumb (DOFs 0–4; the
   thumb-rotation DOF 5 has no fingertip of its own). ``FINGER_NAMES[i]`` names finger ``i``.
 - A *sample* is a force reading with a new ``stamp_ns``; a repeated stamp is stale and changes nothing.
+- A reading whose fingertip forces are not all finite (NaN, ±inf) is not a sample: it changes nothing (no
+  F_n, Ḟ_n, contact or event update; the running sum never sees it, so F_n stays the exact mean of the last
+  valid samples) and ``rejected`` counts it once per stamp. Ḟ_n of the next valid sample uses the time since
+  the previous *valid* sample.
 - ``F_n`` (the contact force) is the mean of the last ``mean_samples`` (3) samples, the paper's
   F_n = (1/3)·Σ F_i; before three samples exist, the missing ones count as the first sample.
 - ``Ḟ_n = (F_n − F_{n−1}) / T`` with T the time between the two samples (the paper's Ḟ = (F_{n+1} − F_n)/T);
@@ -17,7 +21,8 @@ What must hold:
 - The hand is in contact while any finger is; hand-level onset / release events (``finger == HAND``) come
   after the finger events of the same sample.
 - ``update`` returns a tuple of :class:`ContactEvent` (the shared empty tuple when nothing happened); its
-  arrays are preallocated (per sample it creates only a view and a five-float list).
+  arrays are preallocated (per sample it creates only a view, the finiteness check's numpy bool and a
+  five-float list).
 """
 from __future__ import annotations
 
@@ -77,7 +82,10 @@ class ContactDetector:
         self._inv_n = 1.0 / n
         self._slot = 0
         self._samples = 0
-        self._last_stamp: int | None = None
+        self._finite = np.zeros(N_FINGERS, dtype=bool)
+        self._last_stamp: int | None = None  # the newest stamp seen (valid or rejected): staleness
+        self._sample_ns = 0  # stamp of the newest valid sample: the T of Ḟ_n
+        self.rejected = 0  # readings with a non-finite fingertip force, not used
         self.force = np.zeros(N_FINGERS)  # F_n, N
         self.rate = np.zeros(N_FINGERS)  # Ḟ_n, N/s
         self.in_contact = np.zeros(N_FINGERS, dtype=bool)
@@ -99,10 +107,13 @@ class ContactDetector:
 
     def update(self, forces: np.ndarray, stamp_ns: int) -> tuple[ContactEvent, ...]:
         """Take one hand force reading (6 DOF forces in N, or the 5 fingertip forces) stamped ``stamp_ns``."""
-        last = self._last_stamp
-        if stamp_ns == last:
+        if stamp_ns == self._last_stamp:
             return NO_EVENTS
+        self._last_stamp = stamp_ns
         raw = forces[:N_FINGERS]  # FINGER_DOFS are the first five DOFs
+        if not np.isfinite(raw, out=self._finite).all():
+            self.rejected += 1
+            return NO_EVENTS
         if self._samples == 0:
             self._ring[:] = raw
             np.sum(self._ring, axis=0, out=self._sum)
@@ -117,12 +128,12 @@ class ContactDetector:
             else:
                 np.sum(self._ring, axis=0, out=self._sum)
             np.multiply(self._sum, self._inv_n, out=self.force)
-            dt = (stamp_ns - last) * 1e-9
+            dt = (stamp_ns - self._sample_ns) * 1e-9
             # a stamp going backwards keeps the force and reports no rate
             np.multiply(self._delta, self._inv_n / dt if dt > 0.0 else 0.0, out=self.rate)
         self._slot = (self._slot + 1) % self._ring.shape[0]
         self._samples += 1
-        self._last_stamp = stamp_ns
+        self._sample_ns = stamp_ns
 
         on = self.params.onset_threshold_N
         off = self.params.release_threshold_N

@@ -22,7 +22,8 @@ What must hold: ``update`` does bounded work; its state arrays are preallocated,
 the returned ``HandCommand`` (whose arrays are internal buffers, overwritten by the next step: copy what you
 keep), a few short Python lists from ``tolist()``, ``np.interp``'s 6-element result while the DCP runs, and the
 event tuple on steps with events. A non-finite target is not used (the previous target is held and
-``bad_targets`` counts it).
+``bad_targets`` counts it); a hand reading with a non-finite fingertip force is not a contact sample
+(``contact.rejected`` counts it, see :mod:`~teleimpedance.tasks.contact`).
 """
 from __future__ import annotations
 

@@ -126,3 +126,56 @@ def test_parameters_are_validated():
     with pytest.raises(ValueError):
         ContactParams(mean_samples=0)
     assert ContactParams().onset_threshold_N == 0.15
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_reading_is_skipped_counted_and_the_mean_stays_exact(bad):
+    """A NaN/inf row is not a sample: nothing changes, ``rejected`` counts it (once per stamp), and the next
+    valid samples give exactly the three-sample mean of the valid ones (the running sum is not poisoned)."""
+    det = ContactDetector()
+    feed(det, one_finger([0.3, 0.6]))  # stamps 0, 1 ms
+    before = (det.force.copy(), det.rate.copy())
+    poisoned = one_finger([1.0])[0]
+    poisoned[0] = bad  # one finger's reading is bad: the whole row is unusable
+    assert det.update(poisoned, 2 * MS) is NO_EVENTS
+    assert det.update(poisoned, 2 * MS) is NO_EVENTS  # the same stale row again: not counted twice
+    assert det.rejected == 1
+    assert np.array_equal(det.force, before[0]) and np.array_equal(det.rate, before[1])
+    ev = feed(det, one_finger([1.2, 0.0, 0.0, 0.0]), start_ns=3 * MS)  # stamps 3..6 ms
+    assert abs(det.force[3]) < 1e-15 and np.isfinite(det.force).all() and np.isfinite(det.rate).all()
+    # in contact since 1 ms (F_n = 0.4); F_n at 3..6 ms = 0.7, 0.6, 0.4, 0: the release comes at 6 ms
+    assert [(e.kind, e.finger, e.time_ns // MS) for e in ev] == [("release", 3, 6), ("release", HAND, 6)]
+    # the first valid sample after the gap: F_n = mean(0.3, 0.6, 1.2), Ḟ over the 2 ms since the last valid one
+    det2 = ContactDetector()
+    feed(det2, one_finger([0.3, 0.6]))
+    det2.update(poisoned, 2 * MS)
+    det2.update(one_finger([1.2])[0], 3 * MS)
+    assert det2.force[3] == pytest.approx((0.3 + 0.6 + 1.2) / 3, abs=1e-15)
+    assert det2.rate[3] == pytest.approx(((0.3 + 0.6 + 1.2) / 3 - (0.3 + 0.3 + 0.6) / 3) / 2e-3)
+    assert det2.force[0] == 0.0
+
+
+def test_non_finite_first_reading_leaves_the_detector_empty():
+    det = ContactDetector()
+    assert det.update(np.full(6, np.nan), 0) is NO_EVENTS
+    det.update(one_finger([0.5])[0], MS)
+    assert det.force[3] == 0.5 and det.rate[3] == 0.0 and det.rejected == 1
+
+
+def test_many_samples_after_a_rejected_row_keep_the_exact_mean():
+    """Long run (past the 4096-sample re-sum) with NaN rows sprinkled in: F_n always equals the mean of the
+    last three valid samples."""
+    rng = np.random.default_rng(4)
+    det = ContactDetector()
+    valid = []
+    for k in range(5000):
+        if k % 97 == 5:
+            row = one_finger([np.nan])[0]
+        else:
+            f = float(rng.uniform(0.0, 3.0))
+            valid.append(f)
+            row = one_finger([f])[0]
+        det.update(row, k * MS)
+        if len(valid) >= 3:
+            assert det.force[3] == pytest.approx(sum(valid[-3:]) / 3, abs=1e-12)
+    assert det.rejected == len(range(5, 5000, 97))

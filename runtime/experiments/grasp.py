@@ -177,7 +177,7 @@ class GraspReport:
     identification_trials: dict  # object -> TrialResult (nominal operator)
     online_identification: dict  # object -> {"F_r": (mean, std), "K_r": (mean, std)} over the adaptive trials
     timing: dict = field(default_factory=dict)
-    faults: dict = field(default_factory=dict)  # device faults, bad targets, physics divergences summed (non-zero)
+    faults: dict = field(default_factory=dict)  # device faults, bad targets/forces, physics divergences summed (non-zero)
 
     def to_json(self) -> dict:
         return {"grasp": self.grasp, "identification": self.identification}
@@ -244,7 +244,8 @@ def run_experiment(settings: Settings | None = None, progress=None) -> GraspRepo
     for r in [r for rs in trials.values() for r in rs] + list(ident_trials.values()):
         counts = {f"hand.{k}": v for k, v in r.faults["hand"].items()}
         counts.update({f"glove.{k}": v for k, v in r.faults["glove"].items()})
-        counts.update(bad_targets=r.faults["bad_targets"], divergences=r.faults["divergences"])
+        counts.update(bad_targets=r.faults["bad_targets"], bad_forces=r.faults["bad_forces"],
+                      divergences=r.faults["divergences"])
         for k, v in counts.items():
             if v:
                 faults[k] = faults.get(k, 0) + int(v)

@@ -262,7 +262,7 @@ def run_trial(object_name: str, mode: str, trial: int, setup: TrialSetup) -> Tri
         sched.run(duration_s=setup.duration_s)
     finally:
         faults = {"hand": dict(hand.faults), "glove": dict(glove.faults), "bad_targets": task.pipeline.bad_targets,
-                  "divergences": world.divergences}
+                  "bad_forces": task.pipeline.contact.rejected, "divergences": world.divergences}
         detector = task.pipeline.contact
         hand.finalize()
         glove.finalize()
