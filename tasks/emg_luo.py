@@ -287,7 +287,11 @@ class LuoStiffnessTask:
     Lost armband (no samples, or the sensor raising a ``DeviceError``): ā holds its last value for ``hold_s``,
     then ramps linearly to ``safe_stiffness`` over ``ramp_s`` and stays there. When samples come back the
     pipeline restarts warm from the new data (no stale history) and ā moves to the tracked value at no more
-    than the full range per ``recover_s``, so a returning signal cannot step the stiffness.
+    than the full range per ``recover_s`` of loop time, so a returning signal cannot step the stiffness.
+
+    A loop faster than the sensor sees empty reads between samples while all is well: the state says
+    ``"holding"`` only once no sample has arrived for longer than ``quiet_s`` (default 1.5 sample periods of
+    the sensor); until then the task goes on tracking (or recovering) as if the sample had come.
 
     ``mode``: ``"sample"`` runs :meth:`LuoPipeline.push_sample` on every row, ``"block"`` one vectorised
     :meth:`LuoPipeline.push_block`, ``"auto"`` (default) per sample for blocks shorter than
@@ -304,6 +308,7 @@ class LuoStiffnessTask:
         ramp_s: float = 1.0,
         safe_stiffness: float | None = None,
         recover_s: float = 0.5,
+        quiet_s: float | None = None,
         mode: str = "auto",
         on_output: Callable[[int, float], None] | None = None,
         name: str = "emg-luo",
@@ -314,6 +319,9 @@ class LuoStiffnessTask:
         self.params = params
         self.hold_ns = int(hold_s * 1e9)
         self.ramp_ns = max(1, int(ramp_s * 1e9))
+        self.quiet_ns = int((1.5 / sensor.rate_hz if quiet_s is None else quiet_s) * 1e9)
+        if not 0 <= self.quiet_ns <= self.hold_ns:
+            raise ValueError(f"quiet_s must lie in [0, hold_s = {hold_s}]")
         self.safe_stiffness = params.a_min if safe_stiffness is None else float(safe_stiffness)
         if not params.a_min <= self.safe_stiffness <= params.a_max:
             raise ValueError("safe_stiffness must lie in [a_min, a_max]")
@@ -328,6 +336,7 @@ class LuoStiffnessTask:
         self.state = "safe"
         self._last_data_ns: int | None = None
         self._held = self.stiffness
+        self._recovering = False
 
     def start(self, now_ns: int) -> None:
         self._last_data_ns = now_ns  # a sensor that never delivers is "lost" hold_s after start
@@ -340,46 +349,53 @@ class LuoStiffnessTask:
             self.stats.last_error = str(exc)
             return None
 
+    def _take(self, block, now_ns: int) -> None:
+        """Run the pipeline over a non-empty block (restarting it warm after a loss)."""
+        if block.flags & F.SATURATED and block.saturated is not None:
+            self.stats.saturated_samples += int(block.saturated.any(axis=1).sum())
+        self.stats.samples += len(block.samples)
+        if self.state in ("ramping", "safe"):  # back from a loss (or the first data): no stale history
+            self.pipeline.reset(fill=float(np.abs(block.samples[0]).sum()))
+            self._recovering, self.state = True, "recovering"
+        if use_per_sample(self.mode, len(block.samples)):
+            for row in block.samples.tolist():
+                self.pipeline.push_sample(row)
+        else:
+            self.pipeline.push_block(block.samples)
+        self.rho = self.pipeline.rho
+        self._last_data_ns = now_ns
+
+    def _follow(self, period_s: float) -> None:
+        """ā ← the tracked value; while recovering, at most ``recover_rate`` per second towards it."""
+        target = self.pipeline.a
+        if self._recovering:
+            limit = self.recover_rate * max(period_s, 0.0)
+            delta = target - self.stiffness
+            if abs(delta) <= limit:
+                self._recovering = False
+            else:
+                target = self.stiffness + math.copysign(limit, delta)
+        self.stiffness = target
+        self.state = "recovering" if self._recovering else "tracking"
+
     def step(self, now_ns: int, period_s: float) -> None:
         block = self._read()
-        n = 0 if block is None else len(block.samples)
-        if n:
-            if block.flags & F.SATURATED and block.saturated is not None:
-                self.stats.saturated_samples += int(block.saturated.any(axis=1).sum())
-            self.stats.samples += n
-            lost = self.state in ("ramping", "safe") or self._last_data_ns is None
-            if lost:
-                first = block.samples[0]
-                self.pipeline.reset(fill=float(np.abs(first).sum()))
-            if use_per_sample(self.mode, n):
-                for row in block.samples.tolist():
-                    target = self.pipeline.push_sample(row)
-            else:
-                target = float(self.pipeline.push_block(block.samples)[-1])
-            self._last_data_ns = now_ns
-            if lost or self.state == "recovering":
-                limit = self.recover_rate * max(period_s, 0.0)
-                delta = target - self.stiffness
-                if abs(delta) <= limit:
-                    self.stiffness, self.state = target, "tracking"
-                else:
-                    self.stiffness += math.copysign(limit, delta)
-                    self.state = "recovering"
-            else:
-                self.stiffness, self.state = target, "tracking"
-            self.rho = self.pipeline.rho
-            self._held = self.stiffness
+        if block is not None and len(block.samples):
+            self._take(block, now_ns)
+        since = now_ns - (self._last_data_ns if self._last_data_ns is not None else now_ns)
+        if self.state == "safe":
+            pass  # nothing to track yet, or already at the safe stiffness
+        elif self.state != "ramping" and since <= self.quiet_ns:
+            self._follow(period_s)
+        elif self.state != "ramping" and since <= self.hold_ns:
+            self.state = "holding"  # ā keeps its last value
         else:
-            since = now_ns - (self._last_data_ns if self._last_data_ns is not None else now_ns)
-            if since <= self.hold_ns:
-                if self.state in ("tracking", "recovering"):
-                    self.state = "holding" if since > 0 else self.state
-            else:
-                if self.state in ("tracking", "holding", "recovering"):
-                    self.stats.losses += 1
-                    self._held = self.stiffness
-                fraction = min(1.0, (since - self.hold_ns) / self.ramp_ns)
-                self.stiffness = self._held + (self.safe_stiffness - self._held) * fraction
-                self.state = "safe" if fraction >= 1.0 else "ramping"
+            if self.state != "ramping":  # the stream has just been declared lost
+                self.stats.losses += 1
+                self._held = self.stiffness
+                self._recovering = False
+            fraction = min(1.0, (since - self.hold_ns) / self.ramp_ns)
+            self.stiffness = self._held + (self.safe_stiffness - self._held) * fraction
+            self.state = "safe" if fraction >= 1.0 else "ramping"
         if self.on_output is not None:
             self.on_output(now_ns, self.stiffness)

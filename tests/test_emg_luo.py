@@ -185,7 +185,8 @@ def test_lost_armband_holds_then_ramps_to_the_safe_stiffness_then_recovers():
         clock.advance(TICK)
     hold = [v for t, v in trace.items() if t <= 0.2e9 - TICK]
     assert all(s == pytest.approx(580.0) for s, _ in hold)
-    assert {st for _, st in hold} == {"holding"}
+    assert hold[0][1] == "tracking"  # one sample period without a sample is not yet a silence (quiet_s = 7.5 ms)
+    assert {st for _, st in hold[1:]} == {"holding"}
     mid = trace[int(0.2e9 - TICK + 0.2e9)]  # halfway through the ramp
     assert mid[1] == "ramping" and mid[0] == pytest.approx(580.0 + (300.0 - 580.0) * 0.5, abs=1.0)
     end = trace[max(trace)]
@@ -197,6 +198,63 @@ def test_lost_armband_holds_then_ramps_to_the_safe_stiffness_then_recovers():
     for _ in range(40):
         feed(sensor, clock, task, 60.0)
     assert task.state == "tracking" and task.stiffness == pytest.approx(580.0)
+
+
+MS = 1_000_000
+
+
+def run_1khz(sensor, clock, task, ms: int, level: float | None = 60.0) -> list[tuple[float, str]]:
+    """``ms`` ticks of a 1 kHz loop; a 200 Hz sensor delivers one sample every fifth tick (none if level is None)."""
+    out = []
+    for _ in range(ms):
+        now = clock.now_ns()
+        if level is not None and now % TICK == 0:
+            sensor.push([now], [[level, -level] * 4])
+        task.step(now, 0.001)
+        out.append((task.stiffness, task.state))
+        clock.advance(MS)
+    return out
+
+
+def luo_1khz(**kwargs):
+    clock = VirtualClock()
+    sensor = MemoryEmg(rate_hz=200.0)
+    sensor.configure()
+    params = LuoParams(window_k=2, envelope_m=2, beta=0.0, u_scale=800.0, a_min=100.0, a_max=900.0)
+    task = LuoStiffnessTask(sensor, params, hold_s=0.2, ramp_s=0.4, safe_stiffness=300.0, recover_s=0.5, **kwargs)
+    task.start(clock.now_ns())
+    return clock, sensor, task
+
+
+def test_a_loop_faster_than_the_sensor_reports_tracking_not_holding():
+    clock, sensor, task = luo_1khz()
+    trace = run_1khz(sensor, clock, task, 2000)  # 2 s: 2000 ticks, 4 in 5 of them without a new sample
+    states = [st for _, st in trace[500:]]  # after the start-up recovery
+    assert states.count("tracking") == len(states)
+    assert all(k == pytest.approx(580.0) for k, _ in trace[500:])
+    # the stream stops: the last sample came at t = 1995 ms; quiet_s = 1.5 periods = 7.5 ms
+    quiet = run_1khz(sensor, clock, task, 20, level=None)  # ticks at 2000 .. 2019 ms, i.e. 5 .. 24 ms of silence
+    assert [st for _, st in quiet] == ["tracking"] * 3 + ["holding"] * 17
+    assert all(k == pytest.approx(580.0) for k, _ in quiet)
+
+
+def test_recovery_in_a_fast_loop_is_rate_limited_per_second_of_loop_time():
+    clock, sensor, task = luo_1khz()
+    run_1khz(sensor, clock, task, 1000)
+    run_1khz(sensor, clock, task, 700, level=None)  # 0.2 s hold + 0.4 s ramp: safe
+    assert task.state == "safe" and task.stiffness == pytest.approx(300.0)
+    trace = run_1khz(sensor, clock, task, 400)
+    k = np.array([300.0] + [v for v, _ in trace])
+    assert np.max(np.diff(k)) <= 800 / 0.5 * 0.001 + 1e-9  # 1.6 per 1 ms tick, data tick or not
+    reached = next(i for i, (v, st) in enumerate(trace) if st == "tracking")
+    assert trace[reached][0] == pytest.approx(580.0)
+    assert 174 <= reached <= 176  # (580 - 300) / 1600 per s = 175 ms: not a step, not 5 times slower
+    assert {st for _, st in trace[:reached]} == {"recovering"}
+
+
+def test_quiet_s_is_bounded_by_hold_s():
+    with pytest.raises(ValueError, match="quiet_s"):
+        luo_1khz(quiet_s=0.5)
 
 
 class VanishingSensor(MemoryEmg):
