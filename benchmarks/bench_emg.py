@@ -7,9 +7,10 @@ Everything is measured side by side in one run:
 1. Butterworth stage (2nd order, 1 Hz, 8 channels): ``SosFilter.step`` per sample, ``scipy.signal.sosfilt``
    called once per sample with ``zi`` (the naive streaming way), and ``SosFilter.process`` on blocks of 10
    and 50 samples. Ratio = sosfilt per-sample median / step median.
-2. Pipelines per 8-channel sample (target <= 10 µs): Luo (200 Hz windows K=10, M=20) and Fukuda (1 kHz), per
-   sample and per block, each task's ``step()`` including the HAL ``read()`` of one new sample, and that
-   ``read()`` alone (MemoryEmg), so the pipeline's share of a tick is visible.
+2. Pipelines per 8-channel sample (target <= 10 µs at the median for every per-sample path: Luo, Fukuda, and
+   Fukuda with its feature vector): Luo (200 Hz windows K=10, M=20) and Fukuda (1 kHz), per sample and per
+   block, each task's ``step()`` including the HAL ``read()`` of one new sample, and that ``read()`` alone
+   (MemoryEmg), so the pipeline's share of a tick is visible.
 3. Acquisition: the real ``Scheduler`` on a ``VirtualClock`` at 1 kHz runs a 1 kHz amplifier SimEmg through the
    Fukuda task and a 200 Hz MYO SimEmg through the Luo task for ``--seconds`` of simulated time; every sample
    must arrive (count = rate x seconds + 1, stamps exactly one period apart). Then the device-host path: a
@@ -263,10 +264,25 @@ def main() -> int:
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)
-    worst = max(results["pipelines"][k]["p50"] for k in ("luo_per_sample", "fukuda_per_sample"))
-    ok = worst <= 10.0 and acq["amp"]["lost"] == 0 and acq["myo"]["lost"] == 0 and r["received"] == r["samples"]
-    print("targets met" if ok else "TARGET MISSED")
-    return 0 if ok else 1
+    missed = missed_targets(results)
+    print("targets met" if not missed else "TARGET MISSED: " + "; ".join(missed))
+    return 0 if not missed else 1
+
+
+#: Per-sample paths that run on the control thread, each held to PER_SAMPLE_TARGET_US at the median.
+PER_SAMPLE_PATHS = ("luo_per_sample", "fukuda_per_sample", "fukuda_per_sample_with_features")
+PER_SAMPLE_TARGET_US = 10.0
+
+
+def missed_targets(results: dict) -> list[str]:
+    """What the run missed, one line each (empty: every target met)."""
+    missed = [f"{k} p50 {results['pipelines'][k]['p50']:.2f} µs > {PER_SAMPLE_TARGET_US:g} µs"
+              for k in PER_SAMPLE_PATHS if results["pipelines"][k]["p50"] > PER_SAMPLE_TARGET_US]
+    acq, ring = results["acquisition"], results["ring"]
+    missed += [f"acquisition {key}: {acq[key]['lost']} samples lost" for key in ("amp", "myo") if acq[key]["lost"]]
+    if ring["received"] != ring["samples"]:
+        missed.append(f"ring: received {ring['received']} of {ring['samples']}")
+    return missed
 
 
 if __name__ == "__main__":
