@@ -107,9 +107,11 @@ def test_stale_commands_latch_the_configured_safe_command_every_tick(safe_mode):
     log = daemon.sent_log
     trip = next(i for i, (_, m, _) in enumerate(log) if i > 0 and m == wire.FollowerMode.SAFE
                 and log[i - 1][1] == wire.FollowerMode.ACTIVE)
-    # command_timeout_ms = 200: the trip is on the first tick after the newest command is 200 ms old (the
-    # tick before it was not yet 200 ms after; how late the ticks woke up does not matter)
-    assert log[trip - 1][0] - daemon.wd.last_recv_ns <= 200 * MS < log[trip][0] - daemon.wd.last_recv_ns
+    # command_timeout_ms = 200: the trip is on the first tick after the newest command is 200 ms old, counted
+    # from its send time on our clock (the tick before it was not yet; how late the ticks woke up does not matter)
+    last = daemon.wd.last_command_ns
+    assert last <= daemon.wd.last_recv_ns
+    assert log[trip - 1][0] - last <= 200 * MS < log[trip][0] - last
     # the last command was taken promptly (a generous bound: zenoh's own thread can be held on a loaded machine)
     assert daemon.wd.last_recv_ns - fake.last_cmd_ns <= 150 * MS
     after = [c for _, _, c in log[trip + 1:]]
@@ -170,9 +172,11 @@ class FakeFollower:
         self.t.announce()
         self.fb = self.t.outlet("feedback")
         self.cmds = self.t.inlet("command", "master", capacity=512)
+        self.status_in = self.t.inlet("status", "master", capacity=64)
         self.t0 = None
         self.onset_ns = None
         self.got = []
+        self.statuses = []  # (recv_ns, StatusMsg)
 
     def step(self, now, period_s):
         if self.t0 is None:
@@ -189,6 +193,7 @@ class FakeFollower:
                                           vib_amplitude=np.full(8, 0.6), vib_duration=np.full(8, 0.05),
                                           vib_onset_ns=tuple(onset)))
         self.got += [r for r in self.cmds.poll(limit=512)]
+        self.statuses += [(r.recv_ns, r.msg) for r in self.status_in.poll()]
 
 
 def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands():
@@ -240,6 +245,7 @@ def test_a_failing_glove_stops_the_commands():
 
     port = free_port()
     rig = rig_for(port)
+    rig.scheduler.status_hz = 50.0  # status messages every 20 ms: some before the failure, some after
     fake = FakeFollower(rig, port)
     glove = MemoryGlove()
     glove.configure()
@@ -279,3 +285,9 @@ def test_a_failing_glove_stops_the_commands():
     sent_after = [r for r in fake.got if r.recv_ns > t_fail["at"] + 20 * MS]
     assert sent_after == []  # no command left after the failure: the follower's watchdog takes over
     assert 40 <= len(fake.got) <= 45
+    # the status message's mode (protocol.md, status): 0 running before the failure, 1 error after it
+    before = [m.mode for t, m in fake.statuses if t < t_fail["at"]]
+    after = [m.mode for t, m in fake.statuses if t > t_fail["at"] + 30 * MS]
+    assert before and set(before) == {wire.MasterMode.RUNNING} == {0}
+    assert after and set(after) == {wire.MasterMode.ERROR} == {1}
+    assert all(m.role == wire.Role.MASTER for _, m in fake.statuses)

@@ -64,3 +64,9 @@ def test_status_writer_never_writes_broken_json(tmp_path):
     assert first["event"] == "status" and first["truncated_bytes"] > PIPE_BUF and first["t_ns"] == 5
     assert second == {"event": "status", "t_ns": 6, "small": 1}
     assert writer.truncated == 1 and writer.written == 2
+
+
+def test_values_beyond_int64_are_clamped_not_overflowed():
+    u64 = (1 << 64) - 1
+    r = window([5, u64, -u64])
+    assert r.percentiles_ns(0, 50, 100) == [float(-(1 << 63)), 5.0, float((1 << 63) - 1)]

@@ -92,3 +92,23 @@ def test_summary_in_ms():
     s = latency.summary_ms(e.glove_to_applied)
     assert s["count"] == 3 and s["max"] == 3.0 and s["mean"] == 2.0
     assert s["p50"] == pytest.approx(2.0, rel=0.005)
+
+
+def test_pongs_with_impossible_stamps_change_nothing():
+    p = latency.Pinger(source=7)
+    header = wire.Header(1, 7, 99, 1, 2_000_000)  # t2
+    assert p.on_pong(header, wire.PongMsg(7, 1, 1_000_000, 1_500_000), 2_600_000) == 1_100_000
+    offset = p.sync.offset_ns
+    u64 = (1 << 64) - 1
+    for pong, t2 in [(wire.PongMsg(7, 2, u64, 0), 2_000_000), (wire.PongMsg(7, 3, 0, u64), 2_000_000),
+                     (wire.PongMsg(7, 4, 1_000_000, 1_000_000), u64)]:
+        assert p.on_pong(wire.Header(1, 7, 99, 2, t2), pong, 3_000_000) is None
+    assert p.implausible == 3 and p.pongs == 1 and p.sync.offset_ns == offset and p.rtt.count == 1
+
+
+def test_end_to_end_figures_from_impossible_stamps_are_not_recorded():
+    e = latency.EndToEnd()
+    u64 = (1 << 64) - 1
+    assert e.on_state(1, 1_000, u64, 0) is None
+    assert e.on_vibration(u64, 2_000, 0) is None
+    assert e.implausible == 2 and e.glove_to_applied.count == 0 and e.contact_to_vibration.count == 0

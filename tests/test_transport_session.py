@@ -132,3 +132,37 @@ def test_ring_channel_runs_no_python_thread_but_a_callback_does(pair):
     assert wait_for(lambda: bool(seen))
     assert threading.get_ident() not in seen
     assert set(threading.enumerate()) - before  # the callback thread
+
+
+class _Ring:
+    """A stand-in for a zenoh ring channel: ``try_recv`` hands out queued payloads, then ``None``."""
+
+    class _Sample:
+        def __init__(self, data: bytes) -> None:
+            self.payload = type("P", (), {"to_bytes": lambda _self: data})()
+
+    def __init__(self, payloads) -> None:
+        self.samples = [self._Sample(p) for p in payloads]
+
+    def try_recv(self):
+        return self.samples.pop(0) if self.samples else None
+
+
+def test_an_inlet_drops_messages_of_implausible_age_once_its_offset_is_known():
+    from teleimpedance.runtime.transport.session import Inlet
+
+    now = 10_000 * 10**9
+    hour = 3600 * 10**9
+    sends = [now - 1_000_000, (1 << 64) - 1, now + hour + 10, now - hour - 10, now - hour + 1]
+    payloads = [wire.encode(wire.PingMsg(), source=3, seq=i + 1, send_ns=t) for i, t in enumerate(sends)]
+    inlet = Inlet(_Ring(payloads), "k", wire.MsgType.PING, clock=lambda: now)
+    inlet.max_age_ns = hour
+    inlet.set_offset(-5)  # the sender's clock is 5 ns behind ours
+    got = inlet.poll()
+    assert [r.header.seq for r in got] == [1, 5]
+    assert [r.age_ns for r in got] == [1_000_000 - 5, hour - 1 - 5]
+    assert inlet.decoder.dropped == {"age": 3} and inlet.decoder.decoded == 2 and inlet.age.count == 2
+    # without a known offset (no pong yet) nothing is judged by age: the watchdog still refuses old commands
+    late = Inlet(_Ring(payloads), "k", wire.MsgType.PING, clock=lambda: now)
+    late.max_age_ns = hour
+    assert len(late.poll()) == 5 and late.dropped == 0

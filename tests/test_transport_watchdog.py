@@ -148,3 +148,78 @@ def test_sequence_tracker_orders():
     assert s.classify(5, 4) == Order.OLD and s.old == 1
     assert s.classify(6, 1, adopt_new_source=False) == Order.FOREIGN
     assert s.classify(6, 1) == Order.IN_ORDER and s.sources == 2 and s.newest == 1
+
+
+def active_watchdog(resume_commands=3, source=1):
+    """A watchdog made active by commands every 5 ms from 0 to 50 ms (taken with age 0); returns it."""
+    wd = CommandWatchdog(TIMEOUT, resume_commands=resume_commands)
+    for i, t in enumerate(range(0, 55 * MS, 5 * MS), start=1):
+        wd.offer(source, i, t, 0)
+        wd.update(t)
+    assert wd.mode == FollowerMode.ACTIVE and wd.seq.newest == 11
+    return wd
+
+
+def test_a_queued_burst_of_old_commands_neither_resumes_nor_is_applied():
+    wd = active_watchdog()
+    for t in range(51 * MS, 100 * MS, MS):  # the link stalls after the 50 ms command: one trip at 71 ms
+        wd.update(t)
+    assert wd.mode == FollowerMode.SAFE and wd.since_ns == 71 * MS and wd.counters.trips == 1
+    # at 100 ms the ring gives up three commands sent at 60, 65, 70 ms: in sequence, 40, 35, 30 ms old
+    results = [wd.offer(1, 12 + k, 100 * MS, (40 - 5 * k) * MS) for k in range(3)]
+    assert results == [False, False, False]
+    assert wd.mode == FollowerMode.SAFE and wd.update(100 * MS) == FollowerMode.SAFE
+    assert wd.counters.stale == 3 and wd.counters.resumes == 1 and wd.seq.gaps == 0  # only the first activation
+
+
+def test_fresh_commands_taken_in_one_tick_count_once_towards_the_resume():
+    wd = active_watchdog()
+    wd.update(100 * MS)
+    assert wd.mode == FollowerMode.SAFE
+    # three fresh commands (sent at 96, 97, 98 ms) taken in one tick: the streak is 1, not 3
+    assert [wd.offer(1, 12 + k, 100 * MS, (4 - k) * MS) for k in range(3)] == [False, False, False]
+    assert wd.streak == 1 and wd.mode == FollowerMode.SAFE
+    # the stream is then seen moving: two more, at two more ticks
+    assert not wd.offer(1, 15, 105 * MS, MS)
+    assert wd.offer(1, 16, 110 * MS, MS)
+    assert wd.mode == FollowerMode.ACTIVE and wd.since_ns == 110 * MS and wd.counters.resumes == 2
+
+
+def test_an_old_command_is_not_applied_while_active():
+    wd = active_watchdog()
+    assert not wd.offer(1, 12, 55 * MS, TIMEOUT + MS)  # in sequence, but 21 ms old on receive
+    assert wd.mode == FollowerMode.ACTIVE and wd.counters.stale == 1
+    assert wd.offer(1, 13, 56 * MS, MS)  # the next, 1 ms old, is
+    # a command claiming to come from more than a timeout in the future is not trusted either
+    assert not wd.offer(1, 14, 57 * MS, -(TIMEOUT + MS)) and wd.counters.stale == 2
+
+
+def test_the_timeout_counts_from_the_commands_send_time():
+    wd = active_watchdog()
+    assert wd.offer(1, 12, 55 * MS, 15 * MS)  # sent at 40 ms (fresh: 15 ms old)
+    assert wd.last_command_ns == 40 * MS and wd.last_recv_ns == 55 * MS
+    assert wd.update(60 * MS) == FollowerMode.ACTIVE
+    assert wd.update(61 * MS) == FollowerMode.SAFE  # 21 ms after it was sent, not after it was taken
+    # a negative age (offset error) never moves the command's time past its receive
+    wd2 = active_watchdog()
+    assert wd2.offer(1, 12, 55 * MS, -5 * MS) and wd2.last_command_ns == 55 * MS
+
+
+def test_a_new_masters_first_command_on_the_first_stale_tick_finds_the_watchdog_safe():
+    wd = active_watchdog(resume_commands=3)
+    # the old master's last command was taken at 50 ms; 71 ms is the first tick at which it is stale. The new
+    # master's first command is offered at that tick before update() runs.
+    assert not wd.offer(2, 1, 71 * MS, 0)
+    assert wd.mode == FollowerMode.SAFE and wd.reason == SafeReason.STALE and wd.counters.trips == 1
+    assert wd.since_ns == 71 * MS and wd.seq.source == 2 and wd.streak == 1
+    assert not wd.offer(2, 2, 76 * MS, 0)
+    assert wd.offer(2, 3, 81 * MS, 0) and wd.counters.resumes == 2  # the full 3-command resume
+
+
+def test_the_link_task_order_keeps_the_trip_bound():
+    """On the loop: link offers, then update; a stall of 30 ms trips once, on the first tick past the timeout."""
+    wd = CommandWatchdog(TIMEOUT, resume_commands=3)
+    link = Link(wd, stop_at_ns=100 * MS)
+    run(link, 200)
+    assert first(link.modes, FollowerMode.SAFE, after=95 * MS) == 95 * MS + TIMEOUT + MS
+    assert wd.last_command_ns == 95 * MS

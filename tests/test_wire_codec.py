@@ -154,3 +154,38 @@ def test_decoder_survives_corrupted_valid_payloads(pos, value, msg_type):
     d = wire.Decoder(msg_type)
     d.decode(bytes(raw))
     assert d.decoded + d.dropped_total == 1
+
+
+def _body_bytes(msg):
+    return wire.encode(msg, source=1, seq=1, send_ns=1)
+
+
+Z6, NAN6 = np.zeros(6), np.full(6, np.nan)
+
+
+@pytest.mark.parametrize("msg, problem", [
+    (wire.HandStateMsg(Z6, Z6, Z6, mode=3), "unknown follower mode 3"),
+    (wire.HandStateMsg(Z6, Z6, Z6, safe_reason=6), "unknown safe reason 6"),
+    (wire.HandStateMsg(Z6, Z6, Z6, control_mode=3), "unknown control mode 3"),
+    (wire.HandStateMsg(Z6, NAN6, Z6), "non-finite position, velocity or force in a hand state"),
+    (wire.FeedbackMsg(np.array([0, 0, np.inf, 0, 0])), "non-finite force-feedback level or vibration"),
+    (wire.FeedbackMsg(np.zeros(5), vib_duration=np.full(8, np.nan)), "non-finite force-feedback level or vibration"),
+    (wire.ArmStateMsg(np.zeros(3), np.eye(3), Z6, NAN6, Z6), "non-finite value in an arm state"),
+    (wire.ArmStateMsg(np.zeros(3), np.eye(3), Z6, Z6, Z6, mode=9), "unknown follower mode 9"),
+])
+def test_states_and_feedback_a_daemon_acts_on_must_hold_known_enums_and_finite_floats(msg, problem):
+    d = wire.Decoder(msg.msg_type)
+    assert d.decode(_body_bytes(msg)) is None
+    assert d.dropped == {"value": 1} and d.last_problem.startswith(problem) and d.decoded == 0
+
+
+def test_optional_nan_fields_of_a_hand_state_are_still_no_value():
+    d = wire.Decoder(wire.MsgType.HAND_STATE)
+    assert d.decode(_body_bytes(wire.HandStateMsg(Z6, Z6, Z6, torques=None, f_ref=None))) is not None
+
+
+def test_a_rejected_message_moves_from_decoded_to_dropped():
+    d = wire.Decoder(wire.MsgType.PING)
+    assert d.decode(_body_bytes(wire.PingMsg())) is not None and d.decoded == 1
+    d.reject("age", "send_ns far away")
+    assert d.decoded == 0 and d.dropped == {"age": 1} and d.dropped_total == 1 and "age" in wire.DROP_REASONS

@@ -1,4 +1,5 @@
-"""docs/protocol.md and the codec agree: every table row (offset, size, type, name, unit) and every size."""
+"""docs/protocol.md and the codec agree: every table row (offset, size, type, name, unit, meaning) and every size;
+the enums the meanings name have the values the document gives."""
 from __future__ import annotations
 
 import re
@@ -51,6 +52,7 @@ def test_table_matches_layout(msg_type):
             assert m and TYPES[m.group(1)] == f.code, f.name
             assert int(m.group(2) or 1) == f.count, f.name
         assert unit == f.unit, f.name
+        assert row[5] == f.doc, f.name  # the meaning too: the document says what the codec's docstring says
 
 
 def test_header_table_matches():
@@ -77,3 +79,12 @@ def test_key_table_lists_every_stream():
     for name, s in keys.STREAMS.items():
         role = s.publisher if s.publisher != "*" else "<role>"
         assert f"`teleimpedance/<rig>/{role}/{name}`" in text, name
+
+
+def test_status_mode_values_are_the_documented_ones():
+    """protocol.md's status table: FollowerMode for the follower (0 active, 1 safe, 2 error), and for the master
+    0 running, 1 error."""
+    assert {m.name: int(m) for m in wire.FollowerMode} == {"ACTIVE": 0, "SAFE": 1, "ERROR": 2}
+    assert {m.name: int(m) for m in wire.MasterMode} == {"RUNNING": 0, "ERROR": 1}
+    row = next(r for r in SECTIONS["status"] if r[3] == "`mode`")
+    assert "0 running, 1 error" in row[5]

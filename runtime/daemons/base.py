@@ -28,7 +28,7 @@ import time
 
 from ..task import FunctionTask
 from ..transport import keys, wire
-from ..transport.latency import Pinger, respond, summary_ms
+from ..transport.latency import PLAUSIBLE_AGE_NS, Pinger, respond, summary_ms
 from ..transport.watchdog import CommandWatchdog
 from .common import EventOut, Recent, StatusWriter, every, finite_or_none
 
@@ -65,8 +65,11 @@ class DaemonBase(ABC):
         """Declare pings, pongs and status, announce this daemon and watch the others' presence.
 
         ``synced``: the peer's inlets whose age is measured on its clock; each pong that gives an RTT hands them
-        the ping-measured clock offset.
+        the ping-measured clock offset, and from then on they drop messages whose age is beyond
+        :data:`~..transport.latency.PLAUSIBLE_AGE_NS` either way (counted as ``age``).
         """
+        for inlet in synced:
+            inlet.max_age_ns = PLAUSIBLE_AGE_NS
         t = self.t
         self.ping_in = t.inlet("ping", "*", key=f"{keys.PREFIX}/{t.rig}/*/ping")
         self.pong_in = t.inlet("pong", self.peer)
@@ -121,7 +124,7 @@ class DaemonBase(ABC):
             if rtt is not None:
                 self.rtt_recent.add(rtt)
                 for inlet in self._synced:
-                    inlet.offset_ns = self.pinger.sync.offset_ns
+                    inlet.set_offset(self.pinger.sync.offset_ns)
         for ev in self.presence.poll():
             self.note("presence", f"{ev.role} {'appeared' if ev.present else 'disappeared'}", role=ev.role,
                       present=ev.present, t_ns=now)
@@ -178,6 +181,7 @@ class DaemonBase(ABC):
         """``latency`` of the status: the RTT window, pongs, clock offset, then the daemon's own ``windows``."""
         rtt_p50, rtt_p99 = window_ms(self.rtt_recent, 50, 99)
         return {"rtt_p50_ms": rtt_p50, "rtt_p99_ms": rtt_p99, "pongs": self.pinger.pongs,
+                "pongs_implausible": self.pinger.implausible,
                 "offset_ns": self.pinger.sync.offset_ns, **windows}
 
     def _loop_status(self) -> dict:
@@ -259,8 +263,8 @@ class FollowerBase(DaemonBase):
         wd = self.wd
         newest = None
         for r in self.cmd_in.poll():
-            self.cmd_age.add(r.recv_ns - (r.header.send_ns - self.cmd_in.offset_ns))
-            if wd.offer(r.header.source, r.header.seq, now):
+            self.cmd_age.add(r.age_ns)
+            if wd.offer(r.header.source, r.header.seq, now, r.age_ns):
                 newest = r
         self._serve_link(now)
         if newest is not None:
@@ -292,7 +296,7 @@ class FollowerBase(DaemonBase):
             return
         name, reason = wire.FollowerMode(mode).name.lower(), self._reason()
         self.note("mode", f"mode {name}" + (f" ({reason})" if mode != wire.FollowerMode.ACTIVE else ""),
-                  mode=name, reason=reason, t_ns=now, last_command_ns=self.wd.last_recv_ns,
+                  mode=name, reason=reason, t_ns=now, last_command_ns=self.wd.last_command_ns,
                   timeout_ns=self.wd.timeout_ns, command_source=self.wd.seq.source)
 
     @abstractmethod
@@ -343,7 +347,7 @@ class FollowerBase(DaemonBase):
         wd, cin = self.wd, self.cmd_in
         return {"received": cin.decoder.decoded, "accepted": wd.counters.accepted, "bad": cin.dropped,
                 "bad_by_reason": dict(cin.decoder.dropped), "gaps": wd.seq.gaps, "reordered": wd.seq.old,
-                "foreign": wd.seq.foreign, **more}
+                "foreign": wd.seq.foreign, "stale": wd.counters.stale, **more}
 
     def _watchdog_status(self) -> dict:
         wd = self.wd
@@ -398,7 +402,7 @@ class MasterBase(DaemonBase):
         self.mode = "error"
 
     def _status_mode(self) -> int:
-        return 0 if self.mode == "running" else 1
+        return wire.MasterMode.RUNNING if self.mode == "running" else wire.MasterMode.ERROR
 
     def shutdown(self) -> None:
         """The devices deactivated (their safe command: no force, no vibration) and finalized. Never raises."""

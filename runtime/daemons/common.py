@@ -99,8 +99,15 @@ def finite_or_none(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+INT64_MIN, INT64_MAX = -(1 << 63), (1 << 63) - 1
+
+
 class Recent:
-    """The last ``n`` values (ns) and their nearest-rank percentiles; appending costs one deque append."""
+    """The last ``n`` values (ns) and their nearest-rank percentiles; appending costs one deque append.
+
+    A value outside int64 (a difference of two forged u64 stamps) is clamped to the int64 range, so the
+    percentiles never overflow.
+    """
 
     __slots__ = ("values",)
 
@@ -108,7 +115,7 @@ class Recent:
         self.values: deque[int] = deque(maxlen=n)
 
     def add(self, v: int) -> None:
-        self.values.append(v)
+        self.values.append(v if INT64_MIN <= v <= INT64_MAX else max(INT64_MIN, min(INT64_MAX, v)))
 
     def percentiles_ns(self, *qs: float) -> list[float]:
         """Nearest-rank percentiles (``qs`` in 0..100) of the window; NaN when empty."""

@@ -77,7 +77,7 @@ class MasterDaemon(MasterBase):
         offset = self.pinger.sync.offset_ns  # follower clock − master clock
         for r in self.state_in.poll():
             msg = r.msg
-            self.state_age.record(r.recv_ns - (r.header.send_ns - offset))
+            self.state_age.record(r.age_ns)
             self.follower_state = msg
             if msg.cmd_source_ns >= self.start_ns:  # one of our commands (not a previous master's)
                 v = self.e2e.on_state(msg.cmd_seq, msg.cmd_source_ns, msg.cmd_applied_ns, offset)
@@ -115,8 +115,9 @@ class MasterDaemon(MasterBase):
         self.glove_writes += 1
         for onset in new_events:
             self.pulses += 1
-            if onset:
-                self.contact_to_vibration.add(self.e2e.on_vibration(onset, applied, offset))
+            value = self.e2e.on_vibration(onset, applied, offset) if onset else None
+            if value is not None:
+                self.contact_to_vibration.add(value)
 
     def _glove_failed(self, reason: str) -> None:
         self.glove_errors += 1

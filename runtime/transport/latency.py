@@ -14,6 +14,8 @@ What must hold:
 - One-way estimates use that θ: forward ``t1 − t0 − θ``, backward ``t3 − t2 + θ``; the age of any received
   message is ``recv − (send − θ_sender)``. On one host θ is ~0 and these are exact up to the poll delay.
 - Every histogram is a :class:`~teleimpedance.runtime.timing.TimingStat` (constant memory, safe on the loop).
+- A pong whose round trip is negative or longer than :data:`PLAUSIBLE_AGE_NS` (forged stamps) is counted in
+  :attr:`Pinger.implausible` and changes nothing.
 """
 from __future__ import annotations
 
@@ -22,6 +24,10 @@ from collections import deque
 
 from ..timing import TimingStat
 from .wire import Header, PongMsg
+
+
+#: The bound on a plausible message age or round trip (either way, after the clock offset): one hour.
+PLAUSIBLE_AGE_NS = 3600 * 10**9
 
 
 class ClockSync:
@@ -68,6 +74,7 @@ class Pinger:
         self.backward = TimingStat("one_way_backward")
         self.pongs = 0
         self.foreign = 0  # pongs for other pingers
+        self.implausible = 0  # pongs whose stamps give a negative or hour-long round trip
         self.keep: deque | None = deque(maxlen=keep) if keep else None  # raw (t0, t1, t2, t3) for reports
 
     def on_pong(self, header: Header, pong: PongMsg, t3: int) -> int | None:
@@ -76,6 +83,9 @@ class Pinger:
             self.foreign += 1
             return None
         t0, t1, t2 = pong.ping_send_ns, pong.ping_recv_ns, header.send_ns
+        if not 0 <= (t3 - t0) - (t2 - t1) <= PLAUSIBLE_AGE_NS:
+            self.implausible += 1
+            return None
         rtt, _ = self.sync.add(t0, t1, t2, t3)
         theta = self.sync.offset_ns
         self.pongs += 1
@@ -113,13 +123,21 @@ class EndToEnd:
     """End-to-end figures on the master: glove reading → hand command applied; contact onset → vibration.
 
     ``offset_ns`` is the follower's clock minus the master's (from :class:`ClockSync`); both figures are
-    master-clock durations.
+    master-clock durations. A figure beyond :data:`PLAUSIBLE_AGE_NS` either way (forged stamps) is not
+    recorded: it is counted in :attr:`implausible` and ``None`` is returned.
     """
 
     def __init__(self) -> None:
         self.glove_to_applied = TimingStat("glove_to_applied")
         self.contact_to_vibration = TimingStat("contact_to_vibration")
+        self.implausible = 0
         self._last_cmd_seq = 0
+
+    def _plausible(self, value: int) -> bool:
+        if -PLAUSIBLE_AGE_NS <= value <= PLAUSIBLE_AGE_NS:
+            return True
+        self.implausible += 1
+        return False
 
     def on_state(self, cmd_seq: int, cmd_source_ns: int, cmd_applied_ns: int, offset_ns: int) -> int | None:
         """Record the figure for a newly applied command (each command once); returns it in ns."""
@@ -127,10 +145,15 @@ class EndToEnd:
             return None
         self._last_cmd_seq = cmd_seq
         value = (cmd_applied_ns - offset_ns) - cmd_source_ns
+        if not self._plausible(value):
+            return None
         self.glove_to_applied.record(value)
         return value
 
-    def on_vibration(self, onset_ns: int, applied_ns: int, offset_ns: int) -> int:
+    def on_vibration(self, onset_ns: int, applied_ns: int, offset_ns: int) -> int | None:
+        """Record contact onset → vibration for an event caused at ``onset_ns``; returns it in ns (or ``None``)."""
         value = applied_ns - (onset_ns - offset_ns)
+        if not self._plausible(value):
+            return None
         self.contact_to_vibration.record(value)
         return value

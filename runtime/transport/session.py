@@ -9,7 +9,10 @@ What must hold in a control process:
 - :meth:`Inlet.poll` never raises: every payload is decoded by a :class:`~.wire.Decoder`, bad ones are counted
   and dropped; sequence gaps, reordering and restarts of the sender are counted by a
   :class:`~.sequence.SequenceTracker`; the age of every message (receive time minus send time, corrected by
-  the sender's clock offset) goes into a histogram.
+  the sender's clock offset) goes into a histogram and travels with it (:attr:`Received.age_ns`).
+- An inlet with ``max_age_ns`` set drops, once its clock offset is known (:meth:`Inlet.set_offset`), every
+  message whose age is beyond ``max_age_ns`` either way, counted as reason ``age``: a ``send_ns`` that far off
+  is not a clock the sender can have, and must not reach the loop's figures or its watchdog.
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ class Received(NamedTuple):
     msg: wire.Message
     recv_ns: int
     order: Order
+    age_ns: int = 0  # recv_ns − (send_ns − sender's clock offset): our clock's view of how old the message is
 
 
 def new_source_id() -> int:
@@ -82,7 +86,8 @@ class Outlet:
 class Inlet:
     """A ring-channel subscriber of one key and message type, drained by the loop."""
 
-    __slots__ = ("key", "msg_type", "_sub", "decoder", "seq", "age", "offset_ns", "_clock", "adopt_new_source")
+    __slots__ = ("key", "msg_type", "_sub", "decoder", "seq", "age", "offset_ns", "offset_known", "max_age_ns",
+                 "_clock", "adopt_new_source")
 
     def __init__(self, subscriber, key: str, msg_type: int, clock: Callable[[], int]) -> None:
         self._sub = subscriber
@@ -92,8 +97,15 @@ class Inlet:
         self.seq = SequenceTracker()
         self.age = TimingStat(f"{key}.age")
         self.offset_ns = 0  # the sender's clock minus ours; set by whoever runs the ClockSync
+        self.offset_known = False
+        self.max_age_ns: int | None = None  # set: drop messages older or newer than this once the offset is known
         self._clock = clock
         self.adopt_new_source = True
+
+    def set_offset(self, offset_ns: int) -> None:
+        """The sender's clock minus ours, from a ping exchange: ages are meaningful from now on."""
+        self.offset_ns = offset_ns
+        self.offset_known = True
 
     def poll(self, limit: int = 64) -> list[Received]:
         """Every valid message waiting in the ring (oldest first), at most ``limit``."""
@@ -116,9 +128,14 @@ class Inlet:
             if got is None:
                 continue
             header, msg = got
+            age = now - (header.send_ns - self.offset_ns)
+            limit = self.max_age_ns
+            if limit is not None and self.offset_known and not -limit <= age <= limit:
+                self.decoder.reject("age", f"send_ns {header.send_ns} is {age / 1e9:.3g} s from our clock")
+                continue
             order = self.seq.classify(header.source, header.seq, self.adopt_new_source)
-            self.age.record(now - (header.send_ns - self.offset_ns))
-            out.append(Received(header, msg, now, order))
+            self.age.record(age)
+            out.append(Received(header, msg, now, order, age))
         return out
 
     def latest(self) -> Received | None:

@@ -1,18 +1,29 @@
 """The follower's command watchdog: pure logic on the loop's clock, no I/O.
 
-What must hold (all times are the follower's clock, the tick time at which a command was taken from the ring):
+Times are the follower's clock. Each command is offered with the tick time at which it was taken from the ring
+(``recv_ns``) and its age then (``age_ns``: ``recv_ns − (send_ns − clock offset)``, see
+:class:`~.session.Received`); its *time* is when it was sent on our clock, but never later than its receive:
+``recv_ns − max(age_ns, 0)``. A command is *fresh* while it is no older than ``timeout_ns``: on receive
+``|age_ns| ≤ timeout_ns`` (a command from more than a timeout in the future is not trusted either).
+
+What must hold:
 - Start in ``SAFE`` with reason ``NO_COMMAND_YET``.
-- :meth:`CommandWatchdog.update` (called every control tick) moves ``ACTIVE`` → ``SAFE`` (reason ``STALE``) on
-  the first tick at which the newest accepted command is older than ``timeout_ns``: so the hand is safe within
-  the timeout plus one control cycle.
+- ``ACTIVE`` → ``SAFE`` (reason ``STALE``) at the first check at which the newest accepted command's time is
+  more than ``timeout_ns`` ago. :meth:`CommandWatchdog.update` checks once per control tick, and every
+  :meth:`CommandWatchdog.offer` checks first, before it judges its command: so the hand is safe within the
+  timeout plus one control cycle of the newest command's time, and a command taken on the first stale tick
+  (a new master's first one, say) finds the watchdog already safe.
 - :meth:`CommandWatchdog.offer` accepts a command only if it is newer than the newest one of the current source
   (older ones and duplicates are counted as reordered and dropped; missing ones are counted as gaps). A command
-  from a new source (a restarted master) is adopted only once the current source is stale or the watchdog is
-  safe; until then it is counted as foreign and dropped.
-- Leaving ``SAFE`` takes ``resume_commands`` consecutive in-sequence (seq + 1) commands, each fresh (none older
-  than the timeout when the next arrives). A gap restarts the count.
+  from a new source (a restarted master) is adopted only once the watchdog is safe; until then it is counted
+  as foreign and dropped.
+- Only fresh commands are applied (``offer`` returns ``True``), and only fresh ones count towards a resume.
+- Leaving ``SAFE`` takes ``resume_commands`` consecutive in-sequence (seq + 1) fresh commands taken at
+  ``resume_commands`` different receive times (a burst that was queued and arrives in one tick counts once):
+  the stream must be seen moving, not just replayed. A gap, a command that is not fresh, or more than a timeout
+  between two of them restarts the count.
 - :meth:`CommandWatchdog.force_safe` (master gone, device error, stopping) goes safe at once; the same resume
-  rule applies afterwards.
+  rule applies afterwards. Device errors and stopping are final.
 """
 from __future__ import annotations
 
@@ -21,10 +32,13 @@ from dataclasses import dataclass
 from .sequence import Order, SequenceTracker
 from .wire import FollowerMode, SafeReason
 
+_FINAL = (SafeReason.DEVICE_ERROR, SafeReason.STOPPING)
+
 
 @dataclass
 class WatchdogCounters:
-    accepted: int = 0
+    accepted: int = 0  # commands in sequence from the current source (fresh or not)
+    stale: int = 0  # of those, not fresh on receive: neither applied nor counted towards a resume
     trips: int = 0  # ACTIVE -> SAFE transitions
     resumes: int = 0  # SAFE -> ACTIVE transitions
 
@@ -40,8 +54,10 @@ class CommandWatchdog:
         self.mode = FollowerMode.SAFE
         self.reason = SafeReason.NO_COMMAND_YET
         self.since_ns = 0
-        self.last_recv_ns: int | None = None
+        self.last_recv_ns: int | None = None  # receive time of the newest fresh command
+        self.last_command_ns: int | None = None  # its time (sent, on our clock, ≤ receive): what the timeout counts from
         self.streak = 0
+        self._streak_recv_ns: int | None = None  # receive time of the streak's newest command
         self.seq = SequenceTracker()
         self.counters = WatchdogCounters()
 
@@ -50,24 +66,33 @@ class CommandWatchdog:
         return self.mode == FollowerMode.ACTIVE
 
     def _stale(self, now_ns: int) -> bool:
-        return self.last_recv_ns is None or now_ns - self.last_recv_ns > self.timeout_ns
+        return self.last_command_ns is None or now_ns - self.last_command_ns > self.timeout_ns
 
-    def offer(self, source: int, seq: int, recv_ns: int) -> bool:
-        """Register a decoded command; ``True`` if it may be applied (newest, and the watchdog is active)."""
-        adopt = self.mode != FollowerMode.ACTIVE or self._stale(recv_ns)
+    def offer(self, source: int, seq: int, recv_ns: int, age_ns: int = 0) -> bool:
+        """Register a decoded command taken at ``recv_ns``, ``age_ns`` old; ``True`` if it may be applied (newest
+        of its source, fresh, and the watchdog is active)."""
+        self.update(recv_ns)
+        adopt = self.mode != FollowerMode.ACTIVE
         if self.seq.source is not None and source != self.seq.source and adopt:
             self.streak = 0
         order = self.seq.classify(source, seq, adopt_new_source=adopt)
         if order in (Order.OLD, Order.FOREIGN):
             return False
-        if self.mode == FollowerMode.SAFE and self._stale(recv_ns):
-            self.streak = 0  # the previous command was not fresh: the streak starts again here
-        self.streak = 1 if order == Order.GAP else self.streak + 1
-        self.last_recv_ns = recv_ns
         self.counters.accepted += 1
-        if self.mode == FollowerMode.SAFE and self.streak >= self.resume_commands and self.reason not in (
-            SafeReason.DEVICE_ERROR, SafeReason.STOPPING
-        ):
+        if not -self.timeout_ns <= age_ns <= self.timeout_ns:
+            self.counters.stale += 1
+            self.streak = 0  # a command that is not fresh breaks the run of fresh ones
+            return False
+        if self.mode == FollowerMode.SAFE and self._stale(recv_ns):
+            self.streak = 0  # the previous fresh command is more than a timeout old: the streak starts again here
+        if order == Order.GAP:
+            self.streak = 1
+        elif self.streak == 0 or recv_ns != self._streak_recv_ns:
+            self.streak += 1  # a second command taken in the same tick continues the streak but does not count
+        self._streak_recv_ns = recv_ns
+        self.last_recv_ns = recv_ns
+        self.last_command_ns = recv_ns - max(age_ns, 0)
+        if self.mode == FollowerMode.SAFE and self.streak >= self.resume_commands and self.reason not in _FINAL:
             self.mode = FollowerMode.ACTIVE
             self.reason = SafeReason.NONE
             self.since_ns = recv_ns
@@ -75,7 +100,8 @@ class CommandWatchdog:
         return self.mode == FollowerMode.ACTIVE
 
     def update(self, now_ns: int) -> FollowerMode:
-        """Call once per control tick, after the tick's :meth:`offer` calls."""
+        """Call once per control tick (:meth:`offer` also calls it first): trips an active watchdog whose newest
+        command is more than the timeout old."""
         if self.mode == FollowerMode.ACTIVE and self._stale(now_ns):
             self._go_safe(SafeReason.STALE, now_ns)
         return self.mode
@@ -84,7 +110,7 @@ class CommandWatchdog:
         if self.mode == FollowerMode.ACTIVE:
             self._go_safe(reason, now_ns)
         else:
-            if self.reason not in (SafeReason.DEVICE_ERROR, SafeReason.STOPPING):
+            if self.reason not in _FINAL:
                 self.reason = reason  # device errors and stopping are final; anything else says the newest cause
             self.streak = 0
 
@@ -98,6 +124,7 @@ class CommandWatchdog:
     def snapshot(self) -> dict:
         return {
             "mode": self.mode.name.lower(), "reason": SafeReason(self.reason).name.lower(),
-            "timeout_ms": self.timeout_ns / 1e6, "accepted": self.counters.accepted, "trips": self.counters.trips,
-            "resumes": self.counters.resumes, **{f"seq_{k}": v for k, v in self.seq.snapshot().items()},
+            "timeout_ms": self.timeout_ns / 1e6, "accepted": self.counters.accepted, "stale": self.counters.stale,
+            "trips": self.counters.trips, "resumes": self.counters.resumes,
+            **{f"seq_{k}": v for k, v in self.seq.snapshot().items()},
         }

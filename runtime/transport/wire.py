@@ -9,7 +9,10 @@ alone).
 What must hold:
 - :func:`encode` never allocates more than the payload and writes exactly :attr:`Layout.size` bytes.
 - :meth:`Decoder.decode` never raises on any input: a payload of the wrong size, magic, version or type, or one
-  whose command fields are not finite, returns ``None`` and is counted by reason in :attr:`Decoder.dropped`.
+  with a value a receiver must not act on (a NaN or infinity where a float must be finite, an enum value that
+  does not exist), returns ``None`` and is counted by reason in :attr:`Decoder.dropped`.
+- A receiver that refuses a decoded message for a reason only it can judge (its age: see
+  :meth:`Decoder.reject`) moves it from ``decoded`` to ``dropped``: every payload is counted exactly once.
 - Optional fields that are flagged invalid are sent as zeros and decoded as ``None``.
 """
 from __future__ import annotations
@@ -60,6 +63,13 @@ class SafeReason(IntEnum):
     MASTER_GONE = 3  # the master's liveliness token disappeared
     DEVICE_ERROR = 4
     STOPPING = 5
+
+
+class MasterMode(IntEnum):
+    """The ``mode`` of a master's status message."""
+
+    RUNNING = 0  # commands are being sent
+    ERROR = 1  # a device failed: no more commands (the follower's watchdog makes its device safe)
 
 
 class Role(IntEnum):
@@ -173,7 +183,8 @@ LAYOUTS: dict[int, Layout] = {
             Field("commands_received", "I", 1, "", "hand commands decoded"),
             Field("commands_bad", "I", 1, "", "payloads dropped on the command key (size/magic/version/type/value)"),
             Field("commands_gaps", "I", 1, "", "commands missing in the sequence"),
-            Field("commands_reordered", "I", 1, "", "commands older than or equal to the newest (dropped)"),
+            Field("commands_reordered", "I", 1, "", "commands dropped as older than or equal to the newest, or "
+                                                    "from a second master while the current one is fresh"),
             Field("watchdog_trips", "I", 1, "", "active → safe transitions"),
             Field("overruns", "I", 1, "", "control loop overruns"),
         )),
@@ -194,7 +205,8 @@ LAYOUTS: dict[int, Layout] = {
         )),
         Layout(MsgType.STATUS, "status", (
             Field("role", "B", 1, "", "Role: 0 master, 1 follower, 2 probe, 3 recorder"),
-            Field("mode", "B", 1, "", "FollowerMode for the follower; 0 running / 1 waiting for the master"),
+            Field("mode", "B", 1, "", "FollowerMode for the follower; MasterMode for the master: 0 running, "
+                                      "1 error (a device failed, no more commands)"),
             Field("peer_present", "B", 1, "", "1 if the other daemon's liveliness token is present"),
             Field("reserved", "B", 1, "", "0"),
             Field("rate_hz", "f", 1, "Hz", "loop base rate"),
@@ -249,7 +261,8 @@ LAYOUTS: dict[int, Layout] = {
             Field("commands_received", "I", 1, "", "arm commands decoded"),
             Field("commands_bad", "I", 1, "", "payloads dropped on the arm command key"),
             Field("commands_gaps", "I", 1, "", "commands missing in the sequence"),
-            Field("commands_reordered", "I", 1, "", "commands older than or equal to the newest (dropped)"),
+            Field("commands_reordered", "I", 1, "", "commands dropped as older than or equal to the newest, or "
+                                                    "from a second master while the current one is fresh"),
             Field("watchdog_trips", "I", 1, "", "active → safe transitions"),
             Field("overruns", "I", 1, "", "control loop overruns"),
         )),
@@ -316,7 +329,19 @@ class HandCommandMsg:
 
 
 _CONTROL_MODES = frozenset(int(m) for m in ControlMode)
+_FOLLOWER_MODES = frozenset(int(m) for m in FollowerMode)
+_SAFE_REASONS = frozenset(int(r) for r in SafeReason)
 _NAN6 = (math.nan,) * 6
+
+
+def _enum_problem(what: str, value: int, known: frozenset) -> str | None:
+    return None if value in known else f"unknown {what} {value}"
+
+
+def _link_state_problem(mode: int, safe_reason: int) -> str | None:
+    """A follower state's ``mode`` and ``safe_reason`` must name a FollowerMode and a SafeReason."""
+    return _enum_problem("follower mode", mode, _FOLLOWER_MODES) or _enum_problem("safe reason", safe_reason,
+                                                                                  _SAFE_REASONS)
 
 
 @dataclass(slots=True)
@@ -361,6 +386,12 @@ class HandStateMsg:
             self.commands_reordered & u32, self.watchdog_trips & u32, self.overruns & u32,
         )
 
+    @staticmethod
+    def problem(v: tuple) -> str | None:
+        """Why a master must not act on the unpacked values ``v`` (body only), or ``None``."""
+        return _link_state_problem(v[6], v[7]) or _enum_problem("control mode", v[8], _CONTROL_MODES) or (
+            None if all(map(math.isfinite, v[11:29])) else "non-finite position, velocity or force in a hand state")
+
     @classmethod
     def from_values(cls, v: tuple) -> "HandStateMsg":
         a = np.array(v[11:53], dtype=np.float64).reshape(7, 6)
@@ -387,6 +418,12 @@ class FeedbackMsg:
         return (*_f32(self.force_feedback, N_FINGERS), self.contact, b"\0\0\0",
                 *(int(c) & 0xFFFF for c in self.vib_count), *_f32(self.vib_amplitude, N_VIB),
                 *_f32(self.vib_duration, N_VIB), *(int(t) for t in self.vib_onset_ns))
+
+    @staticmethod
+    def problem(v: tuple) -> str | None:
+        if not (all(map(math.isfinite, v[0:5])) and all(map(math.isfinite, v[15:31]))):
+            return "non-finite force-feedback level or vibration in a feedback message"
+        return None
 
     @classmethod
     def from_values(cls, v: tuple) -> "FeedbackMsg":
@@ -544,6 +581,11 @@ class ArmStateMsg:
             self.watchdog_trips & u32, self.overruns & u32,
         )
 
+    @staticmethod
+    def problem(v: tuple) -> str | None:
+        return _link_state_problem(v[6], v[7]) or (
+            None if all(map(math.isfinite, v[10:40])) else "non-finite value in an arm state")
+
     @classmethod
     def from_values(cls, v: tuple) -> "ArmStateMsg":
         a = np.array(v[10:40], dtype=np.float64)
@@ -572,7 +614,8 @@ def encode(msg: Message, *, source: int, seq: int, send_ns: int) -> bytes:
 
 
 # --------------------------------------------------------------------------------------------- decode
-DROP_REASONS = ("size", "magic", "version", "type", "value")
+#: ``age``: decoded, but refused by the receiver (:meth:`Decoder.reject`) because its send time is implausible.
+DROP_REASONS = ("size", "magic", "version", "type", "value", "age")
 
 
 class Decoder:
@@ -597,6 +640,11 @@ class Decoder:
     def _drop(self, reason: str, detail: str) -> None:
         self.dropped[reason] += 1
         self.last_problem = detail
+
+    def reject(self, reason: str, detail: str) -> None:
+        """A message this decoder decoded was refused by its receiver: counted as dropped, no longer as decoded."""
+        self.decoded -= 1
+        self._drop(reason, detail)
 
     def decode(self, payload) -> tuple[Header, Message] | None:
         """``(header, message)``, or ``None`` if the payload is not a valid message of the expected type."""
