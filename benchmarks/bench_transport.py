@@ -14,7 +14,11 @@ each with two receivers: ``spin`` (busy-polls ``try_recv`` / a non-blocking sock
 ``block`` (a blocking ``recv``: adds the OS wake-up of a sleeping thread, what a non-spinning reader pays).
 Then ``loop``: the child runs the real 1 kHz :class:`Scheduler` with a task that drains the ring each tick, as
 the follower does, once with zenoh traffic at 1 kHz and once without; it reports the loop's wake-up lateness
-both ways (does traffic disturb the loop?) and the command age at the tick that takes it.
+both ways (does traffic disturb the loop?) and the command age at the tick that takes it. Last, ``follower``:
+the child runs the real :class:`~teleimpedance.runtime.daemons.follower.FollowerDaemon` (a memory hand, the
+hand pipeline, watchdog, state, feedback, pings and status on its own session) while this process commands it
+at 1 kHz through a master :class:`~teleimpedance.runtime.transport.session.Transport`: the whole follower loop
+under traffic, beside the bare idle loop of the foundation issue.
 
 Targets (issue 4): zenoh one-way p50 ≤ 200 µs and p99 ≤ 1 ms. The machine is small and shared: read the
 ratios to UDP, measured in the same run, more than the absolute numbers.
@@ -65,6 +69,9 @@ def child(conn, zport: int, uport: int) -> None:
         if kind == "loop":
             conn.send(("armed", None))
             conn.send(_loop_phase(sub, job["seconds"]))
+            continue
+        if kind == "follower":
+            conn.send(_follower_phase(conn, job["port"], job["seconds"]))
             continue
         conn.send(("armed", None))
         if kind == "udp":
@@ -150,6 +157,48 @@ def _loop_phase(sub, seconds: float) -> dict:
     lat = sched.tick_timing.lateness.snapshot()
     return {"lateness_us": {"p50": lat.p50 / 1e3, "p99": lat.p99 / 1e3, "max": lat.max / 1e3},
             "overruns": sched.counters.overruns, "missed": sched.counters.missed_deadlines, "ages": ages}
+
+
+def bench_rig(port: int):
+    from teleimpedance.runtime.config import parse_rig
+
+    return parse_rig({"rig": {"name": f"bench{port}"}, "transport": {"command_rate_hz": 1000.0},
+                      "follower": {"listen": [f"tcp/127.0.0.1:{port}"]},
+                      "master": {"listen": [], "connect": [f"tcp/127.0.0.1:{port}"]}})
+
+
+def _follower_phase(conn, port: int, seconds: float) -> dict:
+    from teleimpedance.hal_sim.memory import MemoryHand
+    from teleimpedance.runtime.clock import RealClock
+    from teleimpedance.runtime.daemons.follower import FollowerDaemon
+    from teleimpedance.runtime.scheduler import Scheduler
+    from teleimpedance.runtime.transport import wire
+    from teleimpedance.runtime.transport.session import Transport
+
+    rig = bench_rig(port)
+    hand = MemoryHand()
+    hand.configure()
+    hand.activate()
+    t = Transport(rig.transport, rig.rig.name, "follower", rig.follower).open()
+    daemon = FollowerDaemon(rig, hand, t)  # no status writer: the status line's stdout cost is not measured
+    sched = Scheduler(1000, RealClock(), gc_policy="slack", name="follower")
+    daemon.attach(sched)
+    conn.send(("armed", None))
+    end = time.monotonic() + 20
+    while not t.peers() and time.monotonic() < end:  # zenoh links in the background
+        time.sleep(0.01)
+    time.sleep(0.3)  # the master's commands are flowing before the measured loop starts
+    try:
+        sched.run(duration_s=seconds)
+        mode = daemon.mode  # before shutdown makes it safe
+    finally:
+        daemon.shutdown()
+        t.close()
+    snap = sched.snapshot()
+    return {"lateness_us": snap["tick"]["lateness_us"], "execution_us": snap["tick"]["execution_us"],
+            "overruns": snap["overruns"], "missed": snap["missed_deadlines"],
+            "tasks": {x["name"]: x["execution_us"]["p99"] for x in snap["tasks"]},
+            "accepted": daemon.wd.counters.accepted, "mode": wire.FollowerMode(mode).name.lower()}
 
 
 # ----------------------------------------------------------------------------------------------- parent
@@ -242,6 +291,20 @@ def main() -> int:
         res = parent_conn.recv()
         res["age_us"] = stats_us(res.pop("ages"))
         results["loop"]["with_traffic" if traffic else "idle"] = res
+    fport = _free_port()
+    parent_conn.send({"kind": "follower", "n": 0, "port": fport, "seconds": args.loop_seconds})
+    parent_conn.recv()  # armed: the follower's session listens
+    from teleimpedance.runtime.transport import wire
+    from teleimpedance.runtime.transport.session import Transport
+
+    rig = bench_rig(fport)
+    master = Transport(rig.transport, rig.rig.name, "master", rig.master).open()
+    out = master.outlet("command")
+    cmd = wire.HandCommandMsg(np.full(6, 0.4), mode=wire.ControlMode.ADAPTIVE_IMPEDANCE)
+    _paced(lambda measured: out.send(cmd), 1000.0, int((args.loop_seconds + 1.5) * 1000))
+    res = parent_conn.recv()
+    master.close()
+    results["loop"]["follower_daemon"] = res
     parent_conn.send(None)
     proc.join(5)
     session.close()
@@ -278,6 +341,8 @@ def _report(results: dict) -> None:
               "age at tick p50", "age at tick p99"):
         lt.add_column(c, justify="right")
     for name, r in results["loop"].items():
+        if name == "follower_daemon":
+            continue
         la, ag = r["lateness_us"], r["age_us"]
         lt.add_row(name, f"{la['p50']:.0f}", f"{la['p99']:.0f}", f"{la['max']:.0f}", str(r["overruns"]),
                    str(r["missed"]), "-" if not ag["n"] else f"{ag['p50']:.0f}", "-" if not ag["n"] else f"{ag['p99']:.0f}")
@@ -286,6 +351,22 @@ def _report(results: dict) -> None:
                   "for the next 1 ms tick (mean ~500 µs), as for the follower's commands.")
     lt.caption_justify = "left"
     console.print(lt)
+    fd = results["loop"]["follower_daemon"]
+    ft = Table(title="the follower daemon's 1 kHz loop, commanded at 1 kHz by a master session (µs)",
+               title_justify="left")
+    for c in ("loop", "lateness p50", "lateness p99", "lateness max", "tick exec p99", "overruns", "missed"):
+        ft.add_column(c, justify="right")
+    for name, r in (("bare scheduler, idle", results["loop"]["idle"]), ("follower daemon, traffic", fd)):
+        la = r["lateness_us"]
+        ex = r.get("execution_us", {}).get("p99")
+        ft.add_row(name, f"{la['p50']:.0f}", f"{la['p99']:.0f}", f"{la['max']:.0f}", "-" if ex is None else f"{ex:.0f}",
+                   str(r["overruns"]), str(r["missed"]))
+    ft.caption = (f"lateness p99 follower daemon / bare idle loop: {fd['lateness_us']['p99'] / idle['p99']:.2f}×; "
+                  f"commands accepted {fd['accepted']}, follower mode when the loop ended: {fd['mode']}. "
+                  "Slowest tasks (exec p99, µs): " + ", ".join(f"{k} {v:.0f}" for k, v in
+                                                            sorted(fd["tasks"].items(), key=lambda kv: -kv[1])[:3]))
+    ft.caption_justify = "left"
+    console.print(ft)
 
 
 if __name__ == "__main__":
