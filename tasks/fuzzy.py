@@ -388,7 +388,9 @@ class IdentifierParams:
     F_r system but prints no values for α, β, nor the universes (its Figure 2 is not in the text). Our reading:
     both inputs live on the normalised universe ``[0, 1]`` with five evenly spaced terms (XS at 0 … XL at 1,
     half triangles at the bounds); the scale factors are the reciprocals of the physical full scale, so
-    ``force_full_scale_N`` of force and ``rate_full_scale_N_per_s`` of rate are "XL". The defaults are ours
+    ``force_full_scale_N`` of force and ``rate_full_scale_N_per_s`` of rate are "XL" (for both systems unless
+    the F_r system gets its own ``f_r_force_full_scale_N`` / ``f_r_rate_full_scale_N_per_s``: β defaults to α,
+    and is its own parameter where a rig wants them apart). The defaults are ours
     (not from the paper), sized for an Inspire-like hand and the identification's 50 ms force samples
     (:mod:`~teleimpedance.tasks.identification`): 4 N is the top of the F_r range; 30 N/s is the rate at
     which a force step of 4.5 N (a rigid object) appears in three-sample means 50 ms apart, and above the
@@ -403,10 +405,19 @@ class IdentifierParams:
     range because every term's centroid does.
     """
 
-    force_full_scale_N: float = 4.0  # 1/α1 = 1/β1
-    rate_full_scale_N_per_s: float = 30.0  # 1/α2 = 1/β2
+    force_full_scale_N: float = 4.0  # 1/α1 (and 1/β1 unless f_r_force_full_scale_N is set)
+    rate_full_scale_N_per_s: float = 30.0  # 1/α2 (and 1/β2 unless f_r_rate_full_scale_N_per_s is set)
     force_range_N: tuple[float, float] = (1.0, 4.0)  # F_r (paper §3.1)
     stiffness_range: tuple[float, float] = (1.0, 5.0)  # K_r (paper §3.1), stiffness coefficient
+    # The F_r system's own full scales (1/β1, 1/β2); None: the same as the K_r system's (β = α).
+    f_r_force_full_scale_N: float | None = None
+    f_r_rate_full_scale_N_per_s: float | None = None
+
+    def __post_init__(self) -> None:
+        scales = (self.force_full_scale_N, self.rate_full_scale_N_per_s,
+                  self.f_r_force_full_scale_N, self.f_r_rate_full_scale_N_per_s)
+        if not all(v is None or (math.isfinite(v) and v > 0) for v in scales):
+            raise ValueError("every input full scale must be a positive finite number (or None for β = α)")
 
     @property
     def alpha(self) -> tuple[float, float]:
@@ -415,8 +426,12 @@ class IdentifierParams:
 
     @property
     def beta(self) -> tuple[float, float]:
-        """Scale factors (β1 [1/N], β2 [s/N]) of the F_r system's inputs (equal to α by default)."""
-        return self.alpha
+        """Scale factors (β1 [1/N], β2 [s/N]) of the F_r system's inputs: the reciprocals of
+        ``f_r_force_full_scale_N`` / ``f_r_rate_full_scale_N_per_s``, each equal to α's when not set."""
+        force = self.force_full_scale_N if self.f_r_force_full_scale_N is None else self.f_r_force_full_scale_N
+        rate = (self.rate_full_scale_N_per_s if self.f_r_rate_full_scale_N_per_s is None
+                else self.f_r_rate_full_scale_N_per_s)
+        return (1.0 / force, 1.0 / rate)
 
 
 def _range_output(name: str, lo: float, hi: float, unit: str) -> FuzzyVariable:

@@ -47,8 +47,12 @@ def ident():
     return default_stiffness_identifier()
 
 
-def make_oracle(system: FuzzySystem, n_in: int = 20001, n_out: int = 24001):
-    """scikit-fuzzy Mamdani (min/max/centroid) on fine sampled universes: an independent reference."""
+def make_oracle(system: FuzzySystem, n_in: int = 20001, n_out: int = 4001):
+    """scikit-fuzzy Mamdani (min/max/centroid) on finely sampled universes: an independent reference.
+
+    The returned ``evaluate(points)`` takes an (n, 2) array and runs scikit-fuzzy once on arrays of inputs
+    (its vectorised mode: ~5 ms a point instead of ~60 ms one at a time). Its grid error against the exact
+    centroid is ~1e-6 of the output range at 4001 output samples, far inside the tests' 0.1 % tolerance."""
     (name1, v1), (name2, v2) = system.inputs.items()
     out = system.output
     a = ctrl.Antecedent(np.linspace(*v1.universe, n_in), name1)
@@ -60,13 +64,21 @@ def make_oracle(system: FuzzySystem, n_in: int = 20001, n_out: int = 24001):
     rules = [ctrl.Rule(a[t1] & b[t2], c[to]) for t1, t2, to in system.rules]
     sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
 
-    def evaluate(x1: float, x2: float) -> float:
-        sim.input[name1] = x1
-        sim.input[name2] = x2
+    def evaluate(points) -> np.ndarray:
+        points = np.asarray(points, dtype=float)
+        sim.input[name1] = points[:, 0]
+        sim.input[name2] = points[:, 1]
         sim.compute()
-        return float(sim.output[out.name])
+        return np.asarray(sim.output[out.name], dtype=float).reshape(len(points))
 
     return evaluate
+
+
+def worst_disagreement(system: FuzzySystem, oracle, points) -> float:
+    ours = np.array([system.evaluate(x1, x2) for x1, x2 in points])
+    theirs = oracle(points)
+    assert theirs.shape == ours.shape and np.isfinite(theirs).all()
+    return float(np.abs(ours - theirs).max())
 
 
 def output_range(system: FuzzySystem) -> float:
@@ -127,9 +139,12 @@ def test_non_finite_input_returns_documented_value_and_counts(ident):
 
 
 # ------------------------------------------------------------------------------------------- exactness
+AGREEMENT_RANDOM_POINTS = 400
+
+
 def _agreement_inputs(rng: np.random.Generator) -> list[tuple[float, float]]:
     peaks = [0.0, 0.25, 0.5, 0.75, 1.0]
-    pts = [tuple(v) for v in rng.uniform(-0.05, 1.05, (20, 2))]
+    pts = [tuple(v) for v in rng.uniform(-0.05, 1.05, (AGREEMENT_RANDOM_POINTS, 2))]  # also outside [0, 1]
     pts += [(p, q) for p in peaks for q in (peaks[1], peaks[3])]  # exactly one rule fires
     pts += [(p, float(x)) for p, x in zip(peaks, rng.uniform(0, 1, 5))]  # two rules fire
     pts += [(float(x), p) for p, x in zip(peaks, rng.uniform(0, 1, 5))]
@@ -139,13 +154,10 @@ def _agreement_inputs(rng: np.random.Generator) -> list[tuple[float, float]]:
 
 @pytest.mark.parametrize("which", ["force_system", "stiffness_system"])
 def test_agrees_with_scikit_fuzzy(ident, which):
+    """400 random inputs (some outside the universes) plus the structured cases, against scikit-fuzzy."""
     system = getattr(ident, which)
-    oracle = make_oracle(system)
-    tol = 1e-3 * output_range(system)
-    worst = 0.0
-    for x1, x2 in _agreement_inputs(np.random.default_rng(3)):
-        worst = max(worst, abs(system.evaluate(x1, x2) - oracle(x1, x2)))
-    assert worst < tol, f"max |ours - skfuzzy| = {worst}"
+    worst = worst_disagreement(system, make_oracle(system), _agreement_inputs(np.random.default_rng(3)))
+    assert worst < 1e-3 * output_range(system), f"max |ours - skfuzzy| = {worst}"
 
 
 def test_general_path_agrees_with_scikit_fuzzy():
@@ -164,10 +176,7 @@ def test_general_path_agrees_with_scikit_fuzzy():
     }
     system = FuzzySystem(inputs, FuzzyVariable("out", (0.0, 4.0), out_terms), fuzzy.table_rules())
     assert not system._chain
-    oracle = make_oracle(system, n_in=20001, n_out=40001)
-    worst = 0.0
-    for x1, x2 in _agreement_inputs(np.random.default_rng(5)):
-        worst = max(worst, abs(system.evaluate(x1, x2) - oracle(x1, x2)))
+    worst = worst_disagreement(system, make_oracle(system), _agreement_inputs(np.random.default_rng(5)))
     assert worst < 1e-3 * 4.0, worst
 
 
@@ -240,6 +249,25 @@ def test_identify_applies_scale_factors():
     # Saturated inputs (a very hard object) give the top of both ranges, as the paper's metal bottle.
     assert ident.identify(50.0, 1e4) == pytest.approx((4.0, 5.0))
     assert ident.identify(0.0, 0.0) == pytest.approx((1.0, 1.0))
+
+
+def test_beta_is_its_own_parameter_and_defaults_to_alpha():
+    """β (the F_r system's scale factors) can differ from α (the K_r system's); unset, it equals α."""
+    params = IdentifierParams(force_full_scale_N=5.0, rate_full_scale_N_per_s=50.0,
+                              f_r_force_full_scale_N=2.5, f_r_rate_full_scale_N_per_s=20.0)
+    assert params.alpha == (0.2, 0.02) and params.beta == (0.4, 0.05)
+    ident = default_stiffness_identifier(params)
+    f_r, k_r = ident.identify(1.0, 6.0)
+    assert f_r == pytest.approx(ident.force_system.evaluate(0.4, 0.3), abs=1e-12)  # β1·F, β2·Ḟ
+    assert k_r == pytest.approx(ident.stiffness_system.evaluate(0.2, 0.12), abs=1e-12)  # α1·F, α2·Ḟ
+    assert abs(f_r - ident.force_system.evaluate(0.2, 0.12)) > 0.1  # it matters: β ≠ α gives another F_r
+    only_force = IdentifierParams(f_r_force_full_scale_N=2.0)
+    assert only_force.beta == (0.5, 1.0 / 30.0) and only_force.alpha == (0.25, 1.0 / 30.0)
+    assert IdentifierParams().beta == IdentifierParams().alpha
+    for bad in (dict(f_r_force_full_scale_N=0.0), dict(f_r_rate_full_scale_N_per_s=-1.0),
+                dict(force_full_scale_N=math.nan)):
+        with pytest.raises(ValueError):
+            IdentifierParams(**bad)
 
 
 def test_evaluate_is_fast_enough_for_the_loop(ident):
