@@ -7,7 +7,9 @@ Tasks, in tick order:
     reported), answer pings, take pongs of our own pings (clock offset), poll presence.
 ``emg`` (``transport.command_rate_hz``)
     :class:`~teleimpedance.tasks.emg_luo.LuoStiffnessTask`: every EMG sample since the last step through Luo
-    eqs. 1-5 → the operator's stiffness ā (a lost armband holds ā, then ramps it to ``a_min``).
+    eqs. 1-5 → the operator's stiffness ā (a lost armband holds ā for ``[master] emg_hold_s``, then ramps it
+    over ``emg_ramp_s`` to ``emg_safe_stiffness``; when the EMG is back ā returns rate-limited by
+    ``emg_recover_s``).
 ``teleimpedance`` (``transport.command_rate_hz``)
     :class:`~teleimpedance.tasks.workspace_mapping.TeleimpedanceMaster`: read the stylus, map its position to
     the arm target and ā to the arm stiffness, publish ``arm_command`` (and ``emg_stiffness`` for recorders),
@@ -67,7 +69,13 @@ class ArmMasterDaemon(MasterBase):
         self.emg = emg
         self.stylus = stylus
         params = luo_params(cfg, Path(base_dir))
-        self.luo = LuoStiffnessTask(emg, params)
+        try:
+            self.luo = LuoStiffnessTask(emg, params, hold_s=cfg.emg_hold_s, ramp_s=cfg.emg_ramp_s,
+                                        safe_stiffness=params.a_min + (params.a_max - params.a_min)
+                                        * cfg.emg_safe_stiffness, recover_s=cfg.emg_recover_s,
+                                        quiet_s=cfg.emg_quiet_s or None)
+        except ValueError as exc:
+            raise DaemonError(f"[master] EMG loss handling: {exc}; check emg_hold_s and emg_quiet_s") from exc
         try:
             self.workspace = WorkspaceMap(scale=cfg.arm_scale, axes=tuple(cfg.arm_axes),
                                           offset=tuple(cfg.arm_offset_m))

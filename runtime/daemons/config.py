@@ -58,6 +58,19 @@ class MasterConfig(EndpointConfig):
     emg_calibration: str = Field(
         "", description="Luo calibration JSON written by `teleimpedance calibrate emg --out` (relative to the rig "
                         "file); empty = uncalibrated (ū relative to the int8 full scale).")
+    emg_hold_s: float = Field(
+        0.25, ge=0, le=10, description="Lost armband: ā holds its last value this long after the last EMG sample, s.")
+    emg_ramp_s: float = Field(
+        1.0, gt=0, le=60, description="Lost armband: then ā ramps linearly to `emg_safe_stiffness` over this time, s.")
+    emg_safe_stiffness: float = Field(
+        0.0, ge=0, le=1, description="Lost armband: the ā (0..1) it ramps to; 0 = the lowest arm stiffness "
+                                     "(`arm_stiffness_n_per_m[0]`), 1 = the highest.")
+    emg_recover_s: float = Field(
+        0.5, gt=0, le=60, description="EMG back: ā returns to the tracked value at no more than the full 0..1 range "
+                                      "per this time, s (no step in the arm stiffness).")
+    emg_quiet_s: float = Field(
+        0.0, ge=0, le=10, description="EMG silence after which ā is reported as `holding`, s; 0 = 1.5 sample periods. "
+                                      "Must not exceed `emg_hold_s`.")
     arm_scale: float = Field(2.0, gt=0, description="Workspace mapping: arm metres per stylus metre.")
     arm_axes: list[str] = Field(
         default_factory=lambda: ["-z", "-x", "+y"],

@@ -1,0 +1,182 @@
+"""The arm master daemon in process. On a virtual clock with no peer: the ``[master] emg_*`` keys drive the
+lost-armband fallback all the way to the published arm command. On the real clock against a hand-made follower
+peer on loopback: the follower's ``arm_state`` wrench becomes a stylus force (proportional, clipped), and a
+follower that is not active or whose state is stale gives none."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from teleimpedance.hal_sim.memory import MemoryEmg, MemoryStylus
+from teleimpedance.runtime.clock import RealClock, VirtualClock
+from teleimpedance.runtime.config import ConfigError, parse_rig
+from teleimpedance.runtime.daemons.arm_master import FEEDBACK_MAX_AGE_NS, ArmMasterDaemon
+from teleimpedance.runtime.daemons.common import DaemonError
+from teleimpedance.runtime.scheduler import Scheduler
+from teleimpedance.runtime.transport import wire
+from teleimpedance.runtime.transport.config import EndpointConfig
+from teleimpedance.runtime.transport.session import Transport
+from tests.test_daemons_feedback import free_port, wait_linked
+
+MS = 1_000_000
+K_LOW, K_HIGH = 150.0, 1500.0  # [master] arm_stiffness_n_per_m defaults
+LEVEL = 60.0  # every channel ±60 counts: u = 480, ū = 480 / 1024 (uncalibrated), β = -1
+A_TRACK = math.expm1(-480 / 1024) / math.expm1(-1.0)  # eq. 4 (ā = ρ with ρ_min 0, ρ_max 1): 0.5922
+K_TRACK = K_LOW + (K_HIGH - K_LOW) * A_TRACK  # 949.5 N/m
+
+
+def arm_rig(name: str, connect: list[str], **master):
+    return parse_rig({"rig": {"name": name},
+                      "master": {"device": "arm", "listen": [], "connect": connect, **master}})
+
+
+def master_daemon(rig, clock=None):
+    emg, stylus = MemoryEmg(), MemoryStylus(clock=clock or time.monotonic_ns)
+    for dev in (emg, stylus):
+        dev.configure()
+        dev.activate()
+    transport = Transport(rig.transport, rig.rig.name, "master", rig.master).open()
+    kw = {} if clock is None else {"clock": clock}
+    return ArmMasterDaemon(rig, emg, stylus, transport, **kw), emg, stylus, transport
+
+
+# ------------------------------------------------------------------------------ lost armband, rig-file keys
+def run_lost_armband(**keys):
+    rig = arm_rig(f"lost{free_port()}", [], **keys)
+    clock = VirtualClock()
+    daemon, emg, _, transport = master_daemon(rig, clock.now_ns)
+    sched = Scheduler(1000, clock, name="master")
+
+    def operator(now, period_s):  # the armband delivers one sample per 5 ms except in [1.0, 1.8) s
+        if now % (5 * MS) == 0 and not 1000 * MS <= now < 1800 * MS:
+            emg.push([now], [[LEVEL, -LEVEL] * 4])
+
+    sched.add_task(operator, name="operator")
+    daemon.attach(sched)
+    trace = []
+    sched.add_hook(lambda now: trace.append((now, daemon.master.command.stiffness[0], daemon.luo.state)))
+    try:
+        sched.run(duration_s=2.5)
+    finally:
+        daemon.shutdown()
+        transport.close()
+    return trace, daemon
+
+
+def test_rig_file_sets_hold_ramp_and_safe_stiffness_of_the_commanded_arm_stiffness():
+    trace, daemon = run_lost_armband(emg_hold_s=0.2, emg_ramp_s=0.4, emg_safe_stiffness=0.1, emg_recover_s=0.5)
+    safe_k = K_LOW + (K_HIGH - K_LOW) * 0.1  # 285 N/m
+    k = {now: kc for now, kc, _ in trace if now % (5 * MS) == 0}  # the 200 Hz command ticks
+    state = {now: st for now, _, st in trace}
+    last = 995 * MS  # the last sample before the silence
+    assert all(k[t] == pytest.approx(K_TRACK, abs=1e-6) for t in k if 500 * MS <= t <= last)
+    assert all(state[t] == "tracking" for t in state if 500 * MS <= t <= last)
+    hold = [t for t in k if last < t <= last + 200 * MS]
+    assert len(hold) == 40 and all(k[t] == pytest.approx(K_TRACK, abs=1e-6) for t in hold)
+    ramp = [t for t in k if last + 200 * MS < t < last + 600 * MS]
+    for t in ramp:  # linear from the held value to the configured safe value over emg_ramp_s
+        fraction = (t - last - 200 * MS) / (400 * MS)
+        assert k[t] == pytest.approx(K_TRACK + (safe_k - K_TRACK) * fraction, abs=1e-6)
+        assert state[t] == "ramping"
+    safe = [t for t in k if last + 600 * MS <= t < 1800 * MS]
+    assert safe and all(k[t] == pytest.approx(safe_k, abs=1e-9) for t in safe)
+    assert daemon.luo.stats.losses == 1
+    # the armband is back at 1.8 s: ā rises at most the full range per emg_recover_s (13.5 N/m per 5 ms)
+    back = [k[t] for t in sorted(k) if t >= 1800 * MS - 5 * MS]
+    assert max(np.diff(back)) <= (K_HIGH - K_LOW) / 0.5 * 0.005 + 1e-6
+    assert back[-1] == pytest.approx(K_TRACK, abs=1e-6)
+
+
+def test_emg_fallback_keys_are_validated():
+    with pytest.raises(ConfigError, match="emg_safe_stiffness"):
+        arm_rig("x", [], emg_safe_stiffness=1.5)
+    rig = arm_rig(f"q{free_port()}", [], emg_hold_s=0.1, emg_quiet_s=0.2)
+    with pytest.raises(DaemonError, match="emg_quiet_s"):
+        master_daemon(rig)
+
+
+# ------------------------------------------------------------------------------ force feedback, fake follower
+class FakeArmFollower:
+    """Publishes ``arm_state`` at 200 Hz: per time window a mode and an external wrench (N, arm frame)."""
+
+    name = "fake_arm_follower"
+
+    def __init__(self, rig, port, script) -> None:
+        self.t = Transport(rig.transport, rig.rig.name, "follower",
+                           EndpointConfig(listen=[f"tcp/127.0.0.1:{port}"])).open()
+        self.t.announce()
+        self.out = self.t.outlet("arm_state")
+        self.script = script  # [(until_s, mode or None = silent, force (3,))]
+        self.t0 = None
+
+    def at(self, t: float):
+        return next(((mode, f) for until, mode, f in self.script if t < until), (None, None))
+
+    def step(self, now, period_s):
+        if self.t0 is None:
+            self.t0 = now
+        mode, force = self.at((now - self.t0) / 1e9)
+        if mode is not None and (now - self.t0) % (5 * MS) < MS:
+            self.out.send(wire.ArmStateMsg(position=np.array([0.45, 0.0, 0.1]), rotation=np.eye(3),
+                                           velocity=np.zeros(6), wrench=np.r_[force, 0.0, 0.0, 0.0],
+                                           stiffness=np.full(6, 300.0), stamp_ns=now, mode=mode))
+
+
+ACTIVE, SAFE = wire.FollowerMode.ACTIVE, wire.FollowerMode.SAFE
+PUSH = np.array([0.0, 10.0, 0.0])  # N on the arm, +y
+SHOVE = np.array([0.0, 0.0, 100.0])  # N on the arm, +z: 10 N on the stylus before the 3 N limit
+SCRIPT = [(0.5, ACTIVE, np.zeros(3)), (1.0, ACTIVE, PUSH), (1.5, ACTIVE, SHOVE), (2.0, SAFE, SHOVE),
+          (2.5, ACTIVE, PUSH), (3.2, None, None)]
+
+
+def test_follower_wrench_becomes_stylus_force_only_while_fresh_and_active():
+    port = free_port()
+    rig = arm_rig(f"ff{port}", [f"tcp/127.0.0.1:{port}"])
+    fake = FakeArmFollower(rig, port, SCRIPT)
+    daemon, _, stylus, transport = master_daemon(rig)
+    sched = Scheduler(1000, RealClock(), gc_policy="normal", name="master")
+    daemon.attach(sched)
+    wait_linked(fake.t, transport)
+    sched.add_task(fake)
+    log = []
+    sched.add_hook(lambda now: log.append((now, daemon.master.stylus_force.copy(), daemon.follower_state_recv_ns)))
+    try:
+        sched.run(duration_s=3.2)
+    finally:
+        daemon.shutdown()
+        transport.close()
+        fake.t.close()
+    t0 = fake.t0
+    norms = {}
+    for now, force, recv in log:
+        t = (now - t0) / 1e9
+        norms.setdefault(_window(t), []).append((t, float(np.linalg.norm(force)), now - recv, force))
+    # settled parts of each window (the 30 Hz feedback filter and the link take a few ms)
+    settled = {w: [x for x in v if x[0] - w[0] > 0.1] for w, v in norms.items()}
+    assert all(n < 1e-9 for _, n, _, _ in settled[(0.0, 0.5)])  # no external force: nothing to feel
+    push = settled[(0.5, 1.0)]
+    assert all(n == pytest.approx(1.0, abs=0.01) for _, n, _, _ in push)  # 0.1 × 10 N
+    expected = 0.1 * daemon.workspace.to_stylus(PUSH)
+    assert np.allclose(push[-1][3], expected, atol=0.01)  # along the stylus axis that maps to arm +y
+    assert all(n == pytest.approx(3.0, abs=0.01) for _, n, _, _ in settled[(1.0, 1.5)])  # clipped at 3 N
+    assert all(n < 1e-3 for _, n, _, _ in settled[(1.5, 2.0)])  # the follower is safe: no feedback
+    assert all(n == pytest.approx(1.0, abs=0.01) for _, n, _, _ in settled[(2.0, 2.5)])  # active again
+    # silent from 2.5 s: zero once the newest state is older than FEEDBACK_MAX_AGE_NS (+ the filter's tail)
+    silent = norms[(2.5, 3.2)]
+    stale = [x for x in silent if x[2] > FEEDBACK_MAX_AGE_NS + 50 * MS]
+    fresh = [x for x in silent if x[2] <= FEEDBACK_MAX_AGE_NS]
+    assert stale and all(n < 1e-3 for _, n, _, _ in stale)
+    assert fresh and all(n == pytest.approx(1.0, abs=0.01) for _, n, age, _ in fresh if age < FEEDBACK_MAX_AGE_NS - 10 * MS)
+    assert np.linalg.norm(stylus.sent[-1]) == 0.0  # shutdown: zero force
+
+
+def _window(t: float) -> tuple[float, float]:
+    start = 0.0
+    for until, _, _ in SCRIPT:
+        if t < until:
+            return (start, until)
+        start = until
+    return (start, math.inf)
