@@ -26,7 +26,8 @@ Phase driven by R (paper §2.4): the controller advances the normalised time σ 
 ``R = min(F_c, F_r) / F_r`` ∈ [0, 1]. Scaling all three equations by the same R is a pure time warp (the DMP's
 "phase stopping" coupling), so the stiffness path K_s(σ) is the reproduced profile K_0 → K_r however the
 force evolves: K_s moves at full speed while the finger presses at F_r or more, slows when the force is
-small, and stops when there is no force.
+small, and stops when there is no force. The path goes down when K_r < K_0 (the default K_0 = 5 is the top of
+the K_r range, so it always does) and up, with the same sigmoid shape, when K_0 is configured below K_r.
 """
 from __future__ import annotations
 
@@ -48,8 +49,11 @@ class DcpParams:
     alpha_s: float = -math.log(0.01)  # phase reaches s = 0.01 at the end of the demonstration (σ = 1)
     basis_overlap: float = 0.1  # a kernel's activation at its neighbour's centre (narrow: LWR fits locally)
     duration_s: float = 0.5  # λ in seconds: time of the K_0 → K_r transition while R = 1
-    k_initial: float = 5.0  # K_0: stiffness coefficient at contact = the fixed gain before contact
-    k_demo_final: float = 1.0  # K_e: end of the demonstrated sigmoid
+    # K_0: stiffness coefficient at contact = the fixed gain before contact. 5 (the top of the K_r range) is our
+    # deliberate reading (docs/algorithms.md, "K_0 and the 'maximum' K_r"): K_s then ramps *down* to K_r, so
+    # adaptive stiffness never exceeds the fixed gain. Any K_0 > 0 works; below K_r the profile ramps up.
+    k_initial: float = 5.0
+    k_demo_final: float = 1.0  # K_e: end of the demonstrated sigmoid (only its shape is kept; must differ from K_0)
     sigmoid_steepness: float = 12.0  # logistic slope over the normalised demonstration time
     demo_samples: int = 501
     profile_span: float = 3.0  # the unit profile is tabulated for σ in [0, profile_span]; held after
@@ -62,6 +66,11 @@ class DcpParams:
             raise ValueError("spring, damper, alpha_s and duration_s must be positive")
         if not 0.0 < self.basis_overlap < 1.0:
             raise ValueError("basis_overlap must be in (0, 1)")
+        if not (math.isfinite(self.k_initial) and self.k_initial > 0 and math.isfinite(self.k_demo_final)):
+            raise ValueError("k_initial (K_0) must be a positive finite stiffness coefficient")
+        if abs(self.k_demo_final - self.k_initial) < 1e-9 * max(1.0, abs(self.k_initial)):
+            raise ValueError(f"k_demo_final must differ from k_initial ({self.k_initial}): the demonstration must move "
+                             "(its ends only set the sigmoid's shape, e.g. use the other end of the K_r range)")
 
 
 def sigmoid_demo(k0: float, ke: float, steepness: float = 12.0, samples: int = 501) -> tuple[np.ndarray, np.ndarray]:

@@ -165,6 +165,22 @@ def test_settings_are_checked():
     Settings().check()
 
 
+def test_k0_is_configurable_and_its_default_keeps_the_pipeline_defaults():
+    """``k0`` sets both the fixed gain and the DCP's K_0; the default 5 is the pipeline's own default (so the
+    experiment's results are those documented), and a K_0 below the K_r range's top learns a demo that moves."""
+    from teleimpedance.tasks.dcp import DcpParams
+
+    default = trial_setup(Settings()).pipeline
+    assert default.dcp == DcpParams() and default.impedance.k_fixed == 5.0
+    low = trial_setup(Settings(k0=2.0)).pipeline
+    assert low.dcp.k_initial == 2.0 and low.impedance.k_fixed == 2.0 and low.dcp.k_demo_final == K_R_RANGE[1]
+    one = trial_setup(Settings(k0=1.0)).pipeline  # K_0 at the bottom of the range: the demo goes to the top
+    assert one.dcp.k_initial == 1.0 and one.dcp.k_demo_final == K_R_RANGE[1]
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError):
+            Settings(k0=bad).check()
+
+
 def test_cli_smoke(tmp_path):
     out = tmp_path / "grasp.json"
     plots = tmp_path / "plots"

@@ -1,6 +1,8 @@
 """DCP: learning a sigmoid K_0 → K_e, reproducing its shape toward new targets, R-driven phase."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -120,8 +122,39 @@ def test_no_force_or_inactive_keeps_k0_and_reset_returns_to_k0(dcp):
     assert (negative == 5.0).all()
 
 
+@pytest.mark.parametrize("k_demo_final", [1.0, 5.0])  # a demo going down (mirrored) or up to the far end
+def test_k0_below_k_r_ramps_up_and_converges_with_the_sigmoid_shape(k_demo_final):
+    """K_0 is configurable: a compliant K_0 = 1.5 below K_r = 4 ramps *up* in the loop (R = 1), monotonically,
+    with the demonstrated sigmoid's shape, and settles on K_r."""
+    params = DcpParams(k_initial=1.5, k_demo_final=k_demo_final)
+    model = Dcp.from_sigmoid(params)
+    stiff = DcpStiffness(model, 1)
+    assert stiff.k_s[0] == 1.5
+    n = 1500
+    k = drive(stiff, np.full((n, 1), 2.0), f_r=2.0, k_r=4.0)[:, 0]
+    t = (np.arange(n) + 1) * DT
+    lo, hi = int(k.argmin()), int(k.argmax())
+    # the learned start dips below K_0 by under 0.5 % of the span (measured 0.18 %, the LWR fit of the
+    # sigmoid's flat start), then K_s rises monotonically to a peak under 0.5 % above K_r and settles on it
+    assert lo < 100 and k[lo] > 1.5 - 5e-3 * 2.5
+    assert (np.diff(k[lo:hi + 1]) >= 0.0).all() and k.max() < 4.0 + 5e-3 * 2.5
+    assert k[-1] == pytest.approx(4.0, abs=1e-3)  # converges to K_r
+    # the shape: normalised, the loop's path is the sigmoid demonstration's, time-scaled by λ
+    inside = t <= params.duration_s
+    _, demo = sigmoid_demo(0.0, 1.0, params.sigmoid_steepness, params.demo_samples)
+    unit_demo = np.interp(t[inside] / params.duration_s, np.linspace(0.0, 1.0, params.demo_samples), demo)
+    shape = normalised(k[inside], 1.5, 4.0)
+    assert np.sqrt(np.mean((shape - unit_demo) ** 2)) < 0.005
+    half = int(round(0.5 * params.duration_s / DT)) - 1
+    assert k[half] == pytest.approx(2.75, abs=0.01)  # the sigmoid's midpoint at half the duration
+
+
 def test_parameters_are_validated():
     with pytest.raises(ValueError):
         DcpParams(basis_overlap=1.5)
     with pytest.raises(ValueError):
         DcpParams(duration_s=0.0)
+    for bad in (dict(k_initial=0.0), dict(k_initial=math.nan), dict(k_initial=1.0)):  # 1.0 = K_e: a flat demo
+        with pytest.raises(ValueError):
+            DcpParams(**bad)
+    assert DcpParams(k_initial=1.0, k_demo_final=5.0).k_initial == 1.0

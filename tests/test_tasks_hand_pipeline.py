@@ -12,7 +12,7 @@ from teleimpedance.runtime.clock import VirtualClock
 from teleimpedance.runtime.hal import HandState
 from teleimpedance.runtime.scheduler import Scheduler
 from teleimpedance.tasks.contact import HAND
-from teleimpedance.tasks.dcp import Dcp
+from teleimpedance.tasks.dcp import Dcp, DcpParams
 from teleimpedance.tasks.hand_pipeline import HandPipeline, HandPipelineParams, HandPipelineTask
 from teleimpedance.tasks.impedance import ImpedanceParams
 from teleimpedance.tasks.vibrotactile import HAND_FINGER_LOCATION, GloveFeedback
@@ -140,6 +140,31 @@ def test_torqueless_hand_gets_force_limited_position_commands(dcp):
     assert caps[500][3] == pytest.approx(10.0, abs=1e-3)
     assert caps[-1][3] == pytest.approx(p.result.F_r)
     assert caps[-1][2] == pytest.approx(10.0, abs=1e-3)
+
+
+def test_a_k0_below_k_r_ramps_the_adaptive_stiffness_up(dcp):
+    """K_0 is configurable (our default 5 is the top of the K_r range, so K_s normally ramps down): with
+    K_0 = fixed gain = 1.5 the pipeline presses at 1.5 before identification and then K_s rises to K_r along
+    the DCP profile."""
+    k0 = 1.5
+    model = Dcp.from_sigmoid(DcpParams(k_initial=k0, k_demo_final=5.0))
+    params = HandPipelineParams(mode="adaptive", dcp=model.params, impedance=ImpedanceParams(k_fixed=k0))
+    p = HandPipeline(LOWER, UPPER, params, dcp=model)
+    forces = contact_trace(fingers=(3,), slope=10.0)
+    k_s, ident_k = [], None
+    for k in range(2500):
+        r = p.update(state(k, q=np.full(6, 0.6), forces=forces[k]), np.full(6, 1.2), k * MS, 1e-3)
+        k_s.append(r.k_s[3])
+        if r.identification is not None:
+            ident_k = k
+    k_r = p.result.K_r
+    assert ident_k is not None and k_r > k0 + 1.0
+    k_s = np.array(k_s)
+    assert (k_s[:ident_k] == k0).all()
+    steps = np.arange(1, k_s.size - ident_k + 1) * 1e-3
+    expected = model.profile(k0, k_r, steps / model.params.duration_s)
+    assert k_s[ident_k:] == pytest.approx(expected, abs=1e-9)
+    assert k_s[-1] == pytest.approx(k_r, abs=1e-3) and k_s.max() < k_r + 5e-3 * (k_r - k0)
 
 
 def test_mode_switch_resets_the_dcp(dcp):

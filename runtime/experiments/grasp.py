@@ -93,6 +93,9 @@ class Settings:
     # Hand: N·m/rad per unit of stiffness coefficient, so K_0 = 5 is 2.5 N·m/rad (~860 N/m at the 54 mm index tip).
     stiffness_scale_Nm_per_rad: float = 0.5
     moment_arm_m: tuple[float, ...] = SIM_HAND_MOMENT_ARMS_M
+    # K_0: the fixed gain before contact (and in "fixed" mode) and the DCP's start. 5, the top of the K_r range,
+    # is our reading of the paper (docs/algorithms.md, "K_0 and the 'maximum' K_r"): K_s ramps down to K_r.
+    k0: float = 5.0
     identification_stop_s: float = 0.05  # identification runs stop this long after F_r, K_r are known
 
     @property
@@ -115,6 +118,8 @@ class Settings:
             raise ValueError("the glove rate must be the loop rate divided by an integer")
         if not 0.0 <= self.amplitude_jitter < 0.2:
             raise ValueError("amplitude_jitter is a relative spread in [0, 0.2)")
+        if not (math.isfinite(self.k0) and self.k0 > 0):
+            raise ValueError("--k0 must be a positive stiffness coefficient (the K_r range is 1 to 5)")
 
 
 # ---------------------------------------------------------------------------------------------- building
@@ -147,11 +152,17 @@ def operator_profile(settings: Settings, nominal: bool = False):
 
 def pipeline_params(settings: Settings):
     """The hand pipeline's parameters for this experiment (the mode is set per trial)."""
+    from teleimpedance.tasks.dcp import DcpParams
     from teleimpedance.tasks.hand_pipeline import HandPipelineParams
     from teleimpedance.tasks.impedance import ImpedanceParams
 
-    return HandPipelineParams(impedance=ImpedanceParams(
-        stiffness_scale_Nm_per_rad=settings.stiffness_scale_Nm_per_rad, moment_arm_m=tuple(settings.moment_arm_m)))
+    # The demonstration only sets the sigmoid's shape (reproductions are linear in start and target): it ends at
+    # the end of the K_r range farther from K_0 (1 for the default K_0 = 5, the pipeline's default demo).
+    k_e = K_R_RANGE[0] if abs(settings.k0 - K_R_RANGE[0]) >= abs(settings.k0 - K_R_RANGE[1]) else K_R_RANGE[1]
+    return HandPipelineParams(
+        dcp=DcpParams(k_initial=settings.k0, k_demo_final=k_e),
+        impedance=ImpedanceParams(k_fixed=settings.k0, stiffness_scale_Nm_per_rad=settings.stiffness_scale_Nm_per_rad,
+                                  moment_arm_m=tuple(settings.moment_arm_m)))
 
 
 def trial_setup(settings: Settings, nominal: bool = False):
@@ -300,6 +311,9 @@ def add_arguments(p) -> None:
     p.add_argument("--modes", nargs="+", choices=MODES, default=list(d.modes), metavar="MODE",
                    help=f"control modes to compare (default: {' '.join(MODES)})")
     p.add_argument("--seed", type=int, default=d.seed, help="operator seed (trial k uses the draw (seed, k))")
+    p.add_argument("--k0", type=float, default=d.k0,
+                   help=f"K_0, the fixed gain and the DCP's start (default {d.k0:g}, the top of the K_r range: K_s ramps "
+                        "down to K_r; below K_r it ramps up, see docs/algorithms.md)")
     p.add_argument("--duration", type=float, default=d.duration_s,
                    help=f"seconds per grasp trial, at least {SETTLED_S + d.stable_s:g} (default {d.duration_s:g}; "
                         f"the last {d.stable_s:g} s is the stabilised window)")
@@ -308,7 +322,7 @@ def add_arguments(p) -> None:
 def settings_from_args(args) -> Settings:
     modes = tuple(m for m in MODES if m in args.modes)  # table order, duplicates dropped
     return Settings(trials=args.trials, seed=args.seed, all_objects=args.all_objects, duration_s=args.duration,
-                    modes=modes)
+                    modes=modes, k0=args.k0)
 
 
 def _fmt(mean: float, std: float) -> str:
