@@ -1,13 +1,27 @@
-"""EMG tele-impedance over the transport: master (sim EMG + sim stylus) and follower (sim arm) as processes on
-loopback. The follower applies exactly the stiffness the master maps from the operator's ā, and goes safe
-(the arm holds its pose at safe stiffness) when the master dies."""
+"""EMG tele-impedance over the transport: master (sim EMG + sim stylus) and follower (sim arm) on loopback.
+
+As two processes: the follower applies exactly the stiffness the master maps from the operator's ā, and goes
+safe (the arm holds its pose at safe stiffness) when the master dies. With the master as a process and the
+follower daemon in this process (so the test can push its arm): the same push deflects the arm less at high
+co-contraction than at low, by the stiffness the master commanded, and the push is felt on the master's stylus
+until the follower goes safe."""
 from __future__ import annotations
 
 import socket
 import textwrap
 
+import numpy as np
+import pytest
+
 from teleimpedance.runtime.cli import main
+from teleimpedance.runtime.clock import RealClock
+from teleimpedance.runtime.config import load_rig
+from teleimpedance.runtime.daemons.arm_follower import ArmFollowerDaemon
 from teleimpedance.runtime.daemons.process import DaemonProcess
+from teleimpedance.runtime.hal import create
+from teleimpedance.runtime.scheduler import Scheduler
+from teleimpedance.runtime.transport import wire
+from teleimpedance.runtime.transport.session import Transport
 
 MS = 1_000_000
 K_LOW, K_HIGH = 150.0, 1500.0  # [master] arm_stiffness_n_per_m defaults
@@ -20,7 +34,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def write_rig(tmp_path) -> str:
+def write_rig(tmp_path, profile: str = "co-contraction-steps", stylus: str = "loop = true") -> str:
     assert main(["calibrate", "emg", "--driver", "sim", "--rest-s", "2", "--mvc-s", "2",
                  "--out", str(tmp_path / "cal.json")]) == 0
     fport, mport = free_port(), free_port()
@@ -45,12 +59,12 @@ def write_rig(tmp_path) -> str:
         kind = "emg"
         driver = "sim"
         [devices.emg.settings]
-        profile = "co-contraction-steps"   # 0, 0.2, 0.5, ... of MVC, 2 s each
+        profile = "{profile}"
         [devices.stylus]
         kind = "stylus"
         driver = "sim"
         [devices.stylus.settings]
-        loop = true
+        {stylus}
     """))
     return str(path)
 
@@ -60,7 +74,7 @@ def is_mode(mode):
 
 
 def test_master_emg_and_stylus_drive_the_follower_arm_and_its_loss_makes_it_safe(tmp_path):
-    rig = write_rig(tmp_path)
+    rig = write_rig(tmp_path)  # profile: 0, 0.2, 0.5, ... of MVC, 2 s each; the stylus sweeps
     with DaemonProcess("follower", rig) as follower:
         started = follower.wait_for(lambda e: e.get("event") == "started", timeout=30)
         assert started["device"] == "arm"
@@ -93,9 +107,125 @@ def test_master_emg_and_stylus_drive_the_follower_arm_and_its_loss_makes_it_safe
     assert m_status["emg"]["state"] == "tracking"
     # master gone: safe within the watchdog timeout (+ slack for a loaded machine), pose held at safe stiffness
     assert safe["reason"] in ("stale", "master_gone")
-    assert safe["t_ns"] - safe["last_command_ns"] <= safe["timeout_ns"] + 3 * MS
+    # (generous: a loaded machine makes the follower skip whole periods; the trip on the first tick past the
+    # timeout is checked tick by tick in tests/test_daemons_feedback.py)
+    assert safe["t_ns"] - safe["last_command_ns"] <= safe["timeout_ns"] + 25 * MS
     assert after["arm"]["stiffness"][:3] == [SAFE_K] * 3
     held = after["arm"]["position_m"]
     last_active = active[-1]["arm"]["position_m"]
     assert all(abs(h - p) < 0.05 for h, p in zip(held, last_active))  # no drop under gravity, no jump
     assert after["arm"]["errors"] == 0 and after["commands"]["bad"] == 0
+
+
+# ------------------------------------------------------------------------------------------ push, end to end
+PUSH_N = 10.0  # along the arm's +y
+#: In EMG profile time ("low-high": 0.15 of MVC on [0, 5) s, 0.7 on [5, 10) s, 0.5 s ramps): unloaded, pushed
+#: and measured windows of each phase.
+PHASES = {"low": (1.5, 2.0, 4.0), "high": (6.5, 7.0, 9.0)}  # baseline from, push from, push until
+MEASURE_S = 1.0  # the end of each push, averaged (the stiffness follows the EMG noise at a few Hz)
+
+
+class Operator:
+    """Follower-side script: the environment pushes the arm in each phase of the master's EMG profile.
+
+    Profile time comes from the master's own status (``emg.samples`` / 200 Hz at its ``t_ns``): the sim EMG
+    starts when the master configures it, before it reports anything.
+    """
+
+    name = "push"
+
+    def __init__(self, master, arm, daemon) -> None:
+        self.master, self.arm, self.daemon = master, arm, daemon
+        self.zero_ns: int | None = None  # CLOCK_MONOTONIC of EMG profile time 0
+        self.pushing = False
+        self.log = []  # (profile s, position (3,), applied K, follower mode, ā received)
+
+    def profile_s(self, now: int) -> float | None:
+        if self.zero_ns is None:
+            st = self.master.latest_status()
+            if st is None or not st["emg"]["samples"]:
+                return None
+            self.zero_ns = st["t_ns"] - round(st["emg"]["samples"] / 200 * 1e9)
+        return (now - self.zero_ns) / 1e9
+
+    def step(self, now, period_s) -> None:
+        t = self.profile_s(now)
+        if t is None:
+            return
+        want = any(push <= t < until for _, push, until in PHASES.values())
+        if want != self.pushing:
+            self.arm.set_push([0.0, PUSH_N if want else 0.0, 0.0])
+            self.pushing = want
+        st, cmd = self.daemon.follower.state, self.daemon.command
+        if st is not None:
+            self.log.append((t, st.position.copy(), float(self.daemon._stiffness()[0]), int(self.daemon.mode),
+                             cmd.activation if cmd is not None else float("nan")))
+
+    def done(self) -> bool:
+        return self.log and self.log[-1][0] >= PHASES["high"][2]
+
+
+def test_the_same_push_deflects_the_arm_less_at_higher_co_contraction_end_to_end(tmp_path):
+    """Master as a process (sim EMG "low-high", stylus held still); the follower daemon in this process, so the
+    test can push its sim arm: operator EMG → master → zenoh → follower arm; arm wrench → zenoh → stylus."""
+    rig_path = write_rig(tmp_path, profile="low-high", stylus='path = "hold"')
+    rig = load_rig(rig_path)
+    arm = create("arm", "sim")
+    arm.configure()
+    arm.activate()
+    transport = Transport(rig.transport, rig.rig.name, "follower", rig.follower).open()
+    daemon = ArmFollowerDaemon(rig, arm, transport)
+    sched = Scheduler(1000, RealClock(), gc_policy="normal", name="follower")
+    daemon.attach(sched)
+    master = DaemonProcess("master", rig_path).start()
+    try:
+        master.wait_for(lambda e: e.get("event") == "started", timeout=30)
+        op = Operator(master, arm, daemon)
+        sched.add_task(op)
+        sched.add_hook(lambda now: op.done() and sched.request_stop())
+        sched.run(duration_s=20.0)
+        assert op.done(), f"the run ended at profile time {op.log[-1][0] if op.log else None}"
+        n_running = len(master.events)
+        daemon.shutdown()  # a last state with mode "safe", then silence
+        transport.close()
+        after = master.wait_for(lambda e: e.get("event") == "status" and e["follower_mode"] == "safe",
+                                timeout=10, start=n_running)
+    finally:
+        master.kill()
+        arm.finalize()
+    t = np.array([x[0] for x in op.log])
+    pos = np.array([x[1] for x in op.log])
+    k = np.array([x[2] for x in op.log])
+    modes = np.array([x[3] for x in op.log])
+    a = np.array([x[4] for x in op.log])
+    result = {}
+    active = modes == wire.FollowerMode.ACTIVE
+    for name, (base_from, push_from, until) in PHASES.items():
+        base = (t >= base_from) & (t < push_from)
+        load = (t >= until - MEASURE_S) & (t < until)
+        # a loaded machine can delay commands past the watchdog for a few ticks (safe, then resumed): measure
+        # on the active ticks, as long as they are most of the window
+        assert active[base].mean() > 0.8 and active[load].mean() > 0.8, f"{name}: follower mostly not active"
+        base, load = base & active, load & active
+        deflection = float(pos[load, 1].mean() - pos[base, 1].mean())
+        result[name] = {"deflection": deflection, "k": float(k[load].mean()), "a": float(np.nanmean(a[load]))}
+    low, high = result["low"], result["high"]
+    assert high["a"] > low["a"] + 0.3, result  # the operator's co-contraction reached the follower as ā
+    assert high["k"] > 2 * low["k"], result
+    assert 0 < high["deflection"] < 0.6 * low["deflection"], result  # stiffer arm, smaller deflection
+    for r in result.values():  # the arm's measured stiffness is the one the master commanded (within 25 %)
+        assert PUSH_N / r["deflection"] == pytest.approx(r["k"], rel=0.25), result
+    # force feedback of the push on the master's stylus: 0.1 × 10 N, nothing while unloaded, nothing once the
+    # follower is safe
+    statuses = [e for e in master.events[:n_running] if e.get("event") == "status"]
+
+    def stylus_n(lo, hi):
+        sel = [np.linalg.norm(e["stylus_force_n"]) for e in statuses
+               if lo <= (e["t_ns"] - op.zero_ns) / 1e9 < hi]
+        assert sel, (lo, hi)
+        return sel
+
+    for base_from, push_from, until in PHASES.values():
+        assert max(stylus_n(base_from, push_from)) < 0.05
+        assert all(f == pytest.approx(0.1 * PUSH_N, abs=0.2) for f in stylus_n(until - MEASURE_S, until))
+    assert np.linalg.norm(after["stylus_force_n"]) < 1e-3
