@@ -18,7 +18,9 @@ def add_parser(sub) -> None:
         "rates, latency, per-finger force, contact and vibration events (plain lines when not on a terminal).\n"
         "At the end: latency figures, timing per task on both sides, grasp forces per object, and a run folder\n"
         "runs/<time>/ with demo.mcap, latency_histogram.png, force_profiles.png and summary.json.\n"
-        "Ctrl-C stops both daemons cleanly and still writes the report.",
+        "Ctrl-C stops both daemons cleanly and still writes the report. The rig's listen ports ([follower] listen,\n"
+        "[master] listen; 7447 and 7448 in deploy/demo.toml) must be free: if one is taken, the demo says which key\n"
+        "to change in a copy of the rig (pass it with --rig).",
         ["teleimpedance demo", "teleimpedance demo --duration 30 --json demo.json",
          "teleimpedance demo --headless --duration 8 --out runs/ci-demo"],
     )
@@ -32,6 +34,7 @@ def add_parser(sub) -> None:
 
 def _run(args) -> int:
     import json
+    import sys
     import time
 
     from ..demo.supervisor import run_demo
@@ -42,4 +45,6 @@ def _run(args) -> int:
     summary = run_demo(args.rig, run_dir, args.duration, headless=args.headless)
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=2, default=str))
+    if summary["error"]:
+        print(f"teleimpedance demo: {summary['error']}", file=sys.stderr)
     return 0 if summary["ok"] else 1

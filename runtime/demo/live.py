@@ -1,7 +1,12 @@
 """The demo's live view: what both daemons report, refreshed about twice a second.
 
-On a terminal it is a rich table redrawn in place; otherwise (CI logs, pipes) one plain line per refresh, so
-logs stay readable. Rates are computed from counter deltas between two status events.
+On a terminal it is a rich table redrawn in place; otherwise (CI logs, pipes) one plain line per refresh plus
+one line per event, so logs stay readable. Rates are computed from counter deltas between two status events.
+
+Events come from what the daemons' status events really hold: the follower's ``hand.contact`` (which fingers
+touch now; sampled at ``status_hz``, so a touch shorter than one status period can be missed) and
+``vibration_pulses`` (vibration events it sent: one per finger contact onset that triggered one), the master's
+``vibration_pulses`` (pulses played on the glove). The follower's status has no contact-onset counter.
 """
 from __future__ import annotations
 
@@ -37,29 +42,48 @@ def _ms(v) -> str:
     return "-" if v is None else f"{v:.2f}"
 
 
+def _touching(contact) -> str:
+    """The fingers in contact (``hand.contact`` of the follower's status), ``none`` or ``-`` before a status."""
+    if contact is None:
+        return "-"
+    return ",".join(name for name, c in zip(FINGERS, contact) if c) or "none"
+
+
 class LiveView:
     def __init__(self) -> None:
         self.rates = Rates()
         self.events: list[str] = []
-        self._seen_pulses = 0
-        self._seen_onsets = 0
+        self._seen = {"sent": 0, "played": 0}
+        self._touching: tuple[str, ...] = ()
 
     def note(self, line: str) -> None:
         self.events.append(line)
         del self.events[:-6]
 
-    def observe(self, follower: dict | None, master: dict | None) -> None:
-        """Turn counter changes into event lines (contacts, vibration pulses)."""
-        if master:
-            pulses = master.get("vibration_pulses", 0) or 0
-            if pulses > self._seen_pulses:
-                self.note(f"vibration pulse on the glove (total {pulses})")
-                self._seen_pulses = pulses
+    def observe(self, follower: dict | None, master: dict | None, elapsed: float | None = None) -> list[str]:
+        """Turn status changes into event lines (fingers touching, vibration events); returns the new ones."""
+        new: list[str] = []
         if follower:
-            onsets = (follower.get("hand") or {}).get("contact_onsets", follower.get("vibration_pulses", 0)) or 0
-            if onsets > self._seen_onsets:
-                self.note(f"contact onset on the follower (total {onsets})")
-                self._seen_onsets = onsets
+            contact = (follower.get("hand") or {}).get("contact") or []
+            touching = tuple(name for name, c in zip(FINGERS, contact) if c)
+            if touching != self._touching:
+                new.append(f"contact on the follower: {', '.join(touching)}" if touching
+                           else "no contact on the follower")
+                self._touching = touching
+            sent = follower.get("vibration_pulses") or 0
+            if sent > self._seen["sent"]:
+                new.append(f"{sent - self._seen['sent']} vibration event(s) sent by the follower (total {sent})")
+                self._seen["sent"] = sent
+        if master:
+            played = master.get("vibration_pulses") or 0
+            if played > self._seen["played"]:
+                new.append(f"{played - self._seen['played']} vibration pulse(s) played on the glove "
+                           f"(total {played})")
+                self._seen["played"] = played
+        stamp = "" if elapsed is None else f"{elapsed:.1f} s: "
+        for line in new:
+            self.note(stamp + line)
+        return new
 
     def _figures(self, follower: dict | None, master: dict | None) -> dict:
         f = follower or {}
@@ -81,6 +105,7 @@ class LiveView:
             "F_r": (f.get("hand") or {}).get("F_r"),
             "K_r": (f.get("hand") or {}).get("K_r"),
             "pulses": m.get("vibration_pulses", 0),
+            "vib_sent": f.get("vibration_pulses", 0),
             "overruns": (f.get("loop") or {}).get("overruns", 0),
         }
 
@@ -91,7 +116,8 @@ class LiveView:
         loop = "-" if x["loop_rate"] is None else f"{x['loop_rate']:.0f}"
         return (f"[{elapsed:5.1f} s] follower {x['follower_mode']} | loop {loop} Hz | cmds {rate}/s | rtt p50 "
                 f"{_ms(x['rtt'])} ms | glove→applied p50 {_ms(x['g2a'])} ms | F [{forces}] N | "
-                f"F_r {_ms(x['F_r'])} K_r {_ms(x['K_r'])} | vibration pulses {x['pulses']}")
+                f"contact {_touching(x['contact'])} | F_r {_ms(x['F_r'])} K_r {_ms(x['K_r'])} | vibration events "
+                f"sent {x['vib_sent']}, played {x['pulses']}")
 
     def table(self, follower: dict | None, master: dict | None, elapsed: float) -> Table:
         x = self._figures(follower, master)
@@ -109,7 +135,8 @@ class LiveView:
             bar = "█" * min(int(force * 10), 40)
             t.add_row(f"F {name}", f"{force:5.2f} N {bar}")
         t.add_row("identified", f"F_r {_ms(x['F_r'])} N, K_r {_ms(x['K_r'])}")
-        t.add_row("vibration", f"{x['pulses']} pulses on the glove")
+        t.add_row("contact", _touching(x["contact"]))
+        t.add_row("vibration", f"{x['vib_sent']} events sent by the follower, {x['pulses']} pulses played on the glove")
         for line in self.events[-4:]:
             t.add_row("event", line)
         return t

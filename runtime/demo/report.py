@@ -1,8 +1,12 @@
 """The demo's report: summary.json, the printed tables, and the PNG plots (latency histogram, force profiles).
 
 ``latency_ms`` in the summary (the issue's keys): ``one_way_p50``/``one_way_p99`` are the master → follower
-(command direction) one-way estimates from the master's pings, ``rtt_p50``/``rtt_p99`` its round trips, ``max``
-the largest one-way estimate; both sides' full figures are kept under ``master`` and ``follower``.
+(command direction) one-way estimates from the master's pings, ``rtt_p50``/``rtt_p99`` their round trips,
+``max`` the largest one-way estimate; ``*_count`` says how many samples each figure rests on. Pings run at
+``[transport] ping_rate_hz`` (10 Hz in the demo: about 60 in 6 s, so p99 is in effect the maximum). The
+better-sampled one-way figure is ``command_age_*``: every hand command's age when the follower's loop took it
+(receive poll minus the master's send stamp, clock offset applied; 200 Hz), which includes the wait for the
+follower's next 1 ms tick. Both sides' full figures are kept under ``master`` and ``follower``.
 """
 from __future__ import annotations
 
@@ -57,9 +61,11 @@ def _grasp(follower: dict | None) -> dict:
 
 def build_summary(*, rig_path, run_dir: Path, duration_s: float, follower: dict | None, master: dict | None,
                   recording: dict | None, mcap_path: Path, exit_codes: dict, interrupted: bool, error: str | None,
-                  stderr: dict) -> dict:
+                  stderr: dict, pids: dict | None = None) -> dict:
     rtt = _lat(master, "rtt")
     one_way = _lat(master, "one_way_forward")
+    age = _lat(follower, "command_age")
+    g2a, c2v = _lat(master, "glove_to_applied"), _lat(master, "contact_to_vibration")
     ok = error is None and follower is not None and master is not None and all(
         rc == 0 for rc in exit_codes.values())
     summary = {
@@ -71,13 +77,15 @@ def build_summary(*, rig_path, run_dir: Path, duration_s: float, follower: dict 
         "duration_s": round(duration_s, 3),
         "latency_ms": {
             "one_way_p50": one_way.get("p50"), "one_way_p99": one_way.get("p99"),
-            "one_way_mean": one_way.get("mean"), "rtt_p50": rtt.get("p50"), "rtt_p99": rtt.get("p99"),
-            "rtt_mean": rtt.get("mean"), "max": one_way.get("max"),
-            "glove_to_applied_p50": _lat(master, "glove_to_applied").get("p50"),
-            "glove_to_applied_p99": _lat(master, "glove_to_applied").get("p99"),
-            "contact_to_vibration_p50": _lat(master, "contact_to_vibration").get("p50"),
-            "contact_to_vibration_p99": _lat(master, "contact_to_vibration").get("p99"),
-            "command_age_p50": _lat(follower, "command_age").get("p50"),
+            "one_way_mean": one_way.get("mean"), "one_way_count": one_way.get("count", 0),
+            "rtt_p50": rtt.get("p50"), "rtt_p99": rtt.get("p99"), "rtt_mean": rtt.get("mean"),
+            "rtt_count": rtt.get("count", 0), "max": one_way.get("max"),
+            "glove_to_applied_p50": g2a.get("p50"), "glove_to_applied_p99": g2a.get("p99"),
+            "glove_to_applied_count": g2a.get("count", 0),
+            "contact_to_vibration_p50": c2v.get("p50"), "contact_to_vibration_p99": c2v.get("p99"),
+            "contact_to_vibration_count": c2v.get("count", 0),
+            "command_age_p50": age.get("p50"), "command_age_p99": age.get("p99"), "command_age_max": age.get("max"),
+            "command_age_count": age.get("count", 0),
             "paper_tcp_ip": PAPER_MS,
             "master": {k: _strip_hist(v) for k, v in ((master or {}).get("latency_ms") or {}).items()
                        if isinstance(v, dict)},
@@ -92,6 +100,7 @@ def build_summary(*, rig_path, run_dir: Path, duration_s: float, follower: dict 
                                                        "feedback_received", "bad_payloads")},
         "recording": {"file": str(mcap_path), **(recording or {})},
         "exit_codes": exit_codes,
+        "pids": pids or {},
         "stderr_tail": stderr if not ok else {},
     }
     return summary
@@ -103,16 +112,21 @@ def _f(v, fmt=".2f") -> str:
 
 def print_report(summary: dict, console: Console) -> None:
     lat = summary["latency_ms"]
-    t = Table(title="latency (ms) — master → follower over zenoh on loopback", title_justify="left")
-    for c in ("figure", "p50", "p99", "mean", "max"):
+    t = Table(title="latency (ms) — master → follower over zenoh on loopback; n = samples behind each row",
+              title_justify="left")
+    for c in ("figure", "n", "p50", "p99", "mean", "max"):
         t.add_column(c, justify="left" if c == "figure" else "right")
-    m = lat["master"]
-    for name, label in (("one_way_forward", "one-way master→follower"), ("one_way_backward", "one-way follower→master"),
-                        ("rtt", "round trip"), ("glove_to_applied", "glove motion → hand command applied"),
-                        ("contact_to_vibration", "contact onset → vibration on the glove")):
-        d = m.get(name) or {}
-        t.add_row(label, _f(d.get("p50")), _f(d.get("p99")), _f(d.get("mean")), _f(d.get("max")))
-    t.add_row("paper (TCP/IP link)", "", "", _f(PAPER_MS["mean"]), _f(PAPER_MS["max"]))
+    rows = [(lat["master"], "one_way_forward", "one-way master→follower (pings)"),
+            (lat["master"], "one_way_backward", "one-way follower→master (pings)"),
+            (lat["master"], "rtt", "round trip (pings)"),
+            (lat["follower"], "command_age", "command age on the follower (every command)"),
+            (lat["master"], "glove_to_applied", "glove motion → hand command applied"),
+            (lat["master"], "contact_to_vibration", "contact onset → vibration on the glove")]
+    for side, name, label in rows:
+        d = side.get(name) or {}
+        t.add_row(label, str(d.get("count", 0)), _f(d.get("p50")), _f(d.get("p99")), _f(d.get("mean")),
+                  _f(d.get("max")))
+    t.add_row("paper (TCP/IP link)", "", "", "", _f(PAPER_MS["mean"]), _f(PAPER_MS["max"]))
     console.print(t)
 
     for side in ("follower", "master"):
@@ -187,29 +201,36 @@ def write_plots(summary: dict, follower: dict | None, master: dict | None, mcap_
     if problem:
         summary.setdefault("notes", []).append(f"force plot: {problem}")
     if t:
-        fig, ax = plt.subplots(figsize=(10, 4.5))
-        t0 = t[0]
-        for i, name in enumerate(FINGERS):
-            ax.plot([(x - t0) / 1e9 for x in t], [f[i] for f in forces], label=name, linewidth=1)
         seq = ((follower or {}).get("device_report") or {}).get("object_sequence") or {}
-        for ep in seq.get("episodes", []):
-            start = (ep["start_ns"] - t0) / 1e9
-            end = ((ep["end_ns"] or t[-1]) - t0) / 1e9
-            ax.axvspan(start, end, alpha=0.12, color="tab:gray")
-            ax.text(start + 0.05, -0.12, ep["object"], fontsize=8, va="top")
-        ax.axhline(0.15, color="tab:red", linestyle=":", linewidth=1, label="contact 0.15 N")
-        ax.set_xlabel("time (s, follower clock)")
-        ax.set_ylabel("fingertip force (N)")
-        ax.set_title("fingertip forces recorded from the follower's state stream (grey: one grasp per object)",
-                     pad=28)
-        ax.set_ylim(bottom=-0.35)
-        ax.legend(ncol=6, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.08))
-        fig.tight_layout()
+        fig = force_figure(t, forces, seq.get("episodes", []))
         path = run_dir / "force_profiles.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(str(path))
     return written
+
+
+def force_figure(t: list[int], forces: list[list[float]], episodes: list[dict]):
+    """The fingertip-force figure: one line per finger, each grasp shaded and labelled; the legend sits in its
+    own row below the axes (constrained layout), clear of the title and of the curves."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(10, 5), layout="constrained")
+    t0 = t[0]
+    for i, name in enumerate(FINGERS):
+        ax.plot([(x - t0) / 1e9 for x in t], [f[i] for f in forces], label=name, linewidth=1)
+    for ep in episodes:
+        start = (ep["start_ns"] - t0) / 1e9
+        end = ((ep["end_ns"] or t[-1]) - t0) / 1e9
+        ax.axvspan(start, end, alpha=0.12, color="tab:gray")
+        ax.text(start + 0.05, -0.12, ep["object"], fontsize=8, va="top")
+    ax.axhline(0.15, color="tab:red", linestyle=":", linewidth=1, label="contact 0.15 N")
+    ax.set_xlabel("time (s, follower clock)")
+    ax.set_ylabel("fingertip force (N)")
+    ax.set_title("fingertip forces recorded from the follower's state stream (grey: one grasp per object)")
+    ax.set_ylim(bottom=-0.35)
+    fig.legend(ncol=6, fontsize=8, loc="outside lower center")
+    return fig
 
 
 def _read_state_forces(mcap_path: Path):
