@@ -307,3 +307,15 @@ def test_force_plot_legend_clears_the_title_and_the_axes():
         assert fig_box.x0 <= legend.x0 and legend.x1 <= fig_box.x1 and fig_box.y0 <= legend.y0  # inside the PNG
     finally:
         plt.close(fig)
+
+
+def test_listen_endpoints_parse_and_map_to_what_a_local_process_dials():
+    from teleimpedance.runtime.demo.ports import parse_endpoint, reachable
+
+    assert parse_endpoint("tcp/127.0.0.1:7447") == ("tcp", "127.0.0.1", 7447)
+    assert parse_endpoint("tls/[::1]:7448") == ("tls", "::1", 7448)
+    assert parse_endpoint("udp/10.0.0.2:9000#iface=eth0") == ("udp", "10.0.0.2", 9000)
+    assert parse_endpoint("unixsock-stream//tmp/z.sock") is None and parse_endpoint("tcp/host") is None
+    assert reachable("tcp/0.0.0.0:7447") == "tcp/127.0.0.1:7447"
+    assert reachable("tls/[::]:7448") == "tls/[::1]:7448"
+    assert reachable("tcp/192.168.10.1:7448") == "tcp/192.168.10.1:7448"
