@@ -1,16 +1,22 @@
 """In-memory devices (``driver = "memory"``), one per kind: the HAL's equivalent of python-can's virtual bus.
 
 They mirror commands to state the way ros2_control's GenericSystem does, let a test inject readings
-(``inject(...)``), record what was sent (``sent``), and can simulate vanished feedback (``fail_reads``).
-They exist so the contract suites and the scheduler run without MuJoCo; experiments use ``driver = "sim"``.
+(``inject(...)``), record what was sent (``sent``, copies: what the device got, whatever the caller does with
+its buffers afterwards), and can simulate vanished feedback (``fail_reads``). They exist so the contract
+suites and the scheduler run without MuJoCo; experiments use ``driver = "sim"``.
+
+Each declares a pydantic ``Settings`` model like every other driver, so ``config check`` and ``create()`` refuse
+an unknown or wrong setting in a ``driver = "memory"`` section with a one-line message (``clock`` is for
+in-process use: any callable returning nanoseconds; the default is ``time.monotonic_ns``).
 """
 from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from teleimpedance.runtime.hal import (
     Arm,
@@ -36,17 +42,33 @@ Clock = Callable[[], int]
 INSPIRE_LIKE_UPPER = np.deg2rad([157.7, 157.7, 157.7, 157.7, 66.6, 75.0])
 
 
-class _Recording:
-    """Keeps the newest ``maxlen`` commands a device sent, for assertions in tests."""
+class _Settings(BaseModel):
+    """What every memory device accepts."""
 
-    def __init__(self, maxlen: int = 10_000) -> None:
+    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
+    clock: Callable[[], int] | None = None  # now in ns; None: time.monotonic_ns
+    strict: bool = False
+
+
+def _copy(a: np.ndarray | None) -> np.ndarray | None:
+    return None if a is None else a.copy()
+
+
+class _Recording:
+    """Keeps copies of the newest ``maxlen`` commands a device sent, for assertions in tests."""
+
+    def __init__(self, clock: Clock | None, maxlen: int = 10_000) -> None:
         self.sent: deque = deque(maxlen=maxlen)
+        self._clock: Clock = clock if clock is not None else time.monotonic_ns
 
 
 class MemoryHand(DexterousHand, _Recording):
     """Positions follow commanded positions instantly; forces are whatever was injected."""
 
-    def __init__(self, clock: Clock = time.monotonic_ns, safe_mode: str = "open", strict: bool = False) -> None:
+    class Settings(_Settings):
+        safe_mode: Literal["open", "hold", "zero_torque"] = "open"
+
+    def __init__(self, clock: Clock | None = None, safe_mode: str = "open", strict: bool = False) -> None:
         DexterousHand.__init__(
             self,
             limits=JointLimits(np.zeros(6), INSPIRE_LIKE_UPPER.copy()),
@@ -57,8 +79,7 @@ class MemoryHand(DexterousHand, _Recording):
             safe_mode=safe_mode,
             strict=strict,
         )
-        _Recording.__init__(self)
-        self._clock = clock
+        _Recording.__init__(self, clock)
         self._positions = np.zeros(6)
         self._forces = np.zeros(6)
         self.fail_reads = False
@@ -75,12 +96,19 @@ class MemoryHand(DexterousHand, _Recording):
         return HandState(self._positions.copy(), np.zeros(6), self._forces.copy(), self._clock())
 
     def _send(self, cmd: HandCommand) -> None:
-        self.sent.append(cmd)
         self._positions = cmd.positions.copy()
+        self.sent.append(HandCommand(self._positions.copy(), _copy(cmd.max_forces), _copy(cmd.torques),
+                                     _copy(cmd.speeds)))
 
 
 class MemoryEmg(EmgSensor):
-    """Delivers exactly the samples pushed with :meth:`push`."""
+    """Delivers exactly the samples pushed with :meth:`push` (copied when pushed)."""
+
+    class Settings(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        channels: int = Field(8, ge=1)
+        rate_hz: float = Field(200.0, gt=0)
+        strict: bool = False
 
     def __init__(self, channels: int = 8, rate_hz: float = 200.0, strict: bool = False) -> None:
         super().__init__(channels=channels, rate_hz=rate_hz, sample_range=(-128.0, 127.0), strict=strict)
@@ -88,8 +116,8 @@ class MemoryEmg(EmgSensor):
         self._samples: list[np.ndarray] = []
 
     def push(self, stamps_ns, samples) -> None:
-        self._stamps.append(np.asarray(stamps_ns, dtype=np.int64).reshape(-1))
-        self._samples.append(np.asarray(samples, dtype=np.float64).reshape(-1, self.channels))
+        self._stamps.append(np.array(stamps_ns, dtype=np.int64).reshape(-1))
+        self._samples.append(np.array(samples, dtype=np.float64).reshape(-1, self.channels))
 
     def _read_raw(self):
         if not self._stamps:
@@ -101,10 +129,12 @@ class MemoryEmg(EmgSensor):
 
 
 class MemoryStylus(HapticStylus, _Recording):
-    def __init__(self, clock: Clock = time.monotonic_ns, max_force: float = 7.9, strict: bool = False) -> None:
+    class Settings(_Settings):
+        max_force: float = Field(7.9, gt=0)  # N
+
+    def __init__(self, clock: Clock | None = None, max_force: float = 7.9, strict: bool = False) -> None:
         HapticStylus.__init__(self, max_force=max_force, strict=strict)
-        _Recording.__init__(self)
-        self._clock = clock
+        _Recording.__init__(self, clock)
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
         self.buttons = 0
@@ -117,10 +147,11 @@ class MemoryStylus(HapticStylus, _Recording):
 
 
 class MemoryGlove(DataGlove, _Recording):
-    def __init__(self, clock: Clock = time.monotonic_ns, strict: bool = False) -> None:
+    Settings = _Settings
+
+    def __init__(self, clock: Clock | None = None, strict: bool = False) -> None:
         DataGlove.__init__(self, joints_per_finger=2, strict=strict)
-        _Recording.__init__(self)
-        self._clock = clock
+        _Recording.__init__(self, clock)
         self.flexion = np.zeros((5, 2))
         self.abduction = np.zeros(5)
 
@@ -128,13 +159,15 @@ class MemoryGlove(DataGlove, _Recording):
         return GloveState(self.flexion.copy(), self.abduction.copy(), self._clock())
 
     def _send(self, cmd: GloveCommand) -> None:
-        self.sent.append(cmd)
+        self.sent.append(GloveCommand(cmd.force_feedback.copy(), dict(cmd.vibration), cmd.squeeze))
 
 
 class MemoryArm(Arm, _Recording):
     """The end effector sits exactly at the commanded position (an infinitely fast arm)."""
 
-    def __init__(self, clock: Clock = time.monotonic_ns, strict: bool = False) -> None:
+    Settings = _Settings
+
+    def __init__(self, clock: Clock | None = None, strict: bool = False) -> None:
         Arm.__init__(
             self,
             workspace=(np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 0.8])),
@@ -142,8 +175,7 @@ class MemoryArm(Arm, _Recording):
             safe_stiffness=np.array([200.0] * 3 + [20.0] * 3),
             strict=strict,
         )
-        _Recording.__init__(self)
-        self._clock = clock
+        _Recording.__init__(self, clock)
         self.position = np.array([0.3, 0.0, 0.3])
         self.rotation = np.eye(3)
         self.wrench = np.zeros(6)
@@ -152,7 +184,8 @@ class MemoryArm(Arm, _Recording):
         return ArmState(self.position.copy(), self.rotation.copy(), np.zeros(6), self.wrench.copy(), self._clock())
 
     def _send(self, cmd: ArmCommand) -> None:
-        self.sent.append(cmd)
+        self.sent.append(ArmCommand(cmd.position.copy(), _copy(cmd.rotation), _copy(cmd.stiffness),
+                                    _copy(cmd.damping)))
         self.position = cmd.position.copy()
         if cmd.rotation is not None:
             self.rotation = cmd.rotation.copy()

@@ -20,6 +20,7 @@ from .errors import (
     DeviceNotActive,
     DeviceNotReady,
     DeviceUnavailable,
+    InvalidSettings,
     LifecycleError,
     UnknownDriver,
 )
@@ -38,7 +39,7 @@ from .stylus import HapticStylus, StylusState
 
 __all__ = [
     "Arm", "ArmCommand", "ArmState", "EmgBlock", "EmgSensor", "CommandRejected", "DeviceError", "DeviceFault",
-    "DeviceNotActive", "DeviceNotReady", "DeviceUnavailable", "LifecycleError", "UnknownDriver",
+    "DeviceNotActive", "DeviceNotReady", "DeviceUnavailable", "InvalidSettings", "LifecycleError", "UnknownDriver",
     "FINGER_TIP_LOCATION", "FINGERS", "VIBRATION_LOCATIONS", "DataGlove", "GloveCommand", "GloveState",
     "Vibration", "HAND_CAPABILITIES", "HAND_JOINT_NAMES", "DexterousHand", "HandCommand", "HandState",
     "JointLimits", "STATES", "Device", "State", "BUILTIN_DRIVERS", "KINDS", "available_drivers", "create",

@@ -5,12 +5,19 @@ What must hold:
   arm's base frame, ``velocity`` ((6,), m/s then rad/s), measured external ``wrench`` ((6,), N then N·m).
 - ``write(ArmCommand)`` takes a pose target, a stiffness ((6,), N/m then N·m/rad) and optionally a damping
   ((6,), N·s/m then N·m·s/rad; default critical damping for a unit mass). The position is clipped to the
-  ``workspace`` box, stiffness to ``[0, max_stiffness]``; returns the command actually sent. A NaN is not sent:
-  the fault is counted and the safe command (hold the current pose at ``safe_stiffness``) is sent and returned.
-- The safe action holds the measured pose at ``safe_stiffness``.
+  ``workspace`` box, stiffness to ``[0, max_stiffness]``; returns the command actually sent (the arm's own
+  arrays, not the caller's). A malformed command (not an ``ArmCommand``, not numeric, wrong shape, NaN) is not
+  sent: the fault is counted (``command_rejected``; ``strict=True`` raises :class:`CommandRejected`) and the
+  safe command (hold the current pose at ``safe_stiffness``) is sent and returned.
+- ``read()`` checks the pose: a wrong shape is counted (``reading_malformed``) and raises
+  :class:`DeviceFault`; a non-finite pose is returned flagged :data:`~flags.NONFINITE` and counted
+  (``reading_nonfinite``), and is never used as a hold target.
+- The safe action holds the last finite measured pose (the arm's own copy) at ``safe_stiffness``; with no
+  finite pose known it raises :class:`DeviceFault` rather than send a NaN target.
 """
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
@@ -18,6 +25,8 @@ from typing import ClassVar
 import numpy as np
 
 from . import arrays
+from . import flags as F
+from .errors import DeviceFault
 from .lifecycle import Device
 
 
@@ -54,13 +63,31 @@ class Arm(Device):
         self.workspace = (np.asarray(workspace[0], float), np.asarray(workspace[1], float))
         self.max_stiffness = np.asarray(max_stiffness, float).reshape(6)
         self.safe_stiffness = np.asarray(safe_stiffness, float).reshape(6)
-        self._last_state: ArmState | None = None
+        self._hold: tuple[np.ndarray, np.ndarray] | None = None  # last finite (position, rotation), own copies
         self.last_command: ArmCommand | None = None
 
     def read(self) -> ArmState:
         self._require_readable()
-        self._last_state = self._read_raw()
-        return self._last_state
+        state = self._read_raw()
+        if self._keep_pose(state):
+            return state
+        self.count_fault("reading_nonfinite", f"{self._name()}: non-finite pose read; holding the last finite one")
+        state.flags |= F.NONFINITE
+        return state
+
+    def _keep_pose(self, state: ArmState) -> bool:
+        """Remember ``state``'s pose as the hold target if it is finite; False if it is not."""
+        try:
+            pos = arrays.owned(state.position, "position")
+            rot = arrays.owned(state.rotation, "rotation")
+            if pos.shape != (3,) or rot.shape != (3, 3):
+                raise arrays.BadValue(f"pose must be position (3,) and rotation (3, 3), got {pos.shape}, {rot.shape}")
+        except arrays.BadValue as exc:
+            self._malformed_reading(exc)
+        if not all(map(math.isfinite, pos.tolist() + rot.ravel().tolist())):  # cheaper than np.isfinite twice
+            return False
+        self._hold = (pos, rot)
+        return True
 
     def write(self, cmd: ArmCommand) -> ArmCommand:
         self._require_active()
@@ -74,6 +101,8 @@ class Arm(Device):
         return sent
 
     def clip(self, cmd: ArmCommand) -> ArmCommand:
+        """The command this arm would send for ``cmd`` (owned arrays); :class:`arrays.BadValue` if malformed."""
+        arrays.require(cmd, ArmCommand, "arm command")
         pos = arrays.clamp(arrays.vector(cmd.position, 3, "position"), *self.workspace)
         rot = None if cmd.rotation is None else arrays.finite_array(cmd.rotation, (3, 3), "rotation")
         k = self.safe_stiffness if cmd.stiffness is None else arrays.vector(cmd.stiffness, 6, "stiffness")
@@ -82,8 +111,11 @@ class Arm(Device):
         return ArmCommand(pos, rot, k, d)
 
     def safe_command(self) -> ArmCommand:
-        state = self._last_state if self._last_state is not None else self._read_raw()
-        return ArmCommand(state.position.copy(), state.rotation.copy(), self.safe_stiffness.copy(), None)
+        if self._hold is None and not self._keep_pose(self._read_raw()):
+            raise DeviceFault(f"{self._name()}: no finite pose to hold; the arm's state is NaN: fix the model or "
+                              "the controller, then configure() again")
+        position, rotation = self._hold
+        return ArmCommand(position.copy(), rotation.copy(), self.safe_stiffness.copy(), None)
 
     def _safe_action(self) -> None:
         cmd = self.safe_command()

@@ -1,6 +1,14 @@
 """Small checks shared by every device kind: shapes, finiteness, clamping with a flag.
 
 Each function is cheap enough for a 1 kHz loop (a few numpy calls on arrays of at most 36 values).
+
+What must hold:
+- A validated command array is the device's **own copy** (:func:`owned`): a caller that reuses its buffer, or
+  changes the command it got back, cannot change what the device keeps or sends after validation.
+- Anything malformed (not numeric, wrong shape, NaN or infinity) raises :class:`BadValue`, never a bare
+  ``TypeError``/``ValueError``/``AttributeError``: the device kinds turn it into their typed rejection.
+- A reading of the wrong length is :class:`BadValue` too (the device kinds count it and raise
+  :class:`~errors.DeviceFault`); it is never zipped against a shorter list and passed on.
 """
 from __future__ import annotations
 
@@ -12,12 +20,40 @@ from . import flags as F
 
 
 class BadValue(ValueError):
-    """A command field had the wrong shape or a non-finite value."""
+    """A command or reading field had the wrong type, the wrong shape or a non-finite value."""
+
+
+def owned(value, name: str) -> np.ndarray:
+    """``value`` as a new float64 array that shares no memory with ``value``; :class:`BadValue` if not numeric."""
+    try:
+        return np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise BadValue(f"{name} must be numbers, got {type(value).__name__} ({exc})") from None
+
+
+def scalar(value, name: str) -> float:
+    """``value`` as a finite float; :class:`BadValue` for strings, non-numbers, NaN and infinity."""
+    if isinstance(value, (str, bytes)):
+        raise BadValue(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise BadValue(f"{name} must be a number, got {type(value).__name__} ({exc})") from None
+    if not math.isfinite(x):
+        raise BadValue(f"{name} is not finite: {x}")
+    return x
+
+
+def require(obj, cls: type, name: str) -> None:
+    """:class:`BadValue` unless ``obj`` is a ``cls`` (``write(None)`` is a malformed command, not a crash)."""
+    if not isinstance(obj, cls):
+        raise BadValue(f"{name} must be a {cls.__name__}, got {type(obj).__name__}")
 
 
 def vector(value, n: int, name: str) -> np.ndarray:
-    """``value`` as a float64 array of shape ``(n,)``; :class:`BadValue` if shape or finiteness is wrong."""
-    arr = np.asarray(value, dtype=np.float64)
+    """``value`` as an owned float64 array of shape ``(n,)``; :class:`BadValue` if type, shape or finiteness is
+    wrong."""
+    arr = owned(value, name)
     if arr.shape != (n,):
         raise BadValue(f"{name} must have shape ({n},), got {arr.shape}")
     values = arr.tolist()
@@ -29,8 +65,8 @@ def vector(value, n: int, name: str) -> np.ndarray:
 class Bounds:
     """Per-element ``[lo, hi]`` of a fixed-size vector, with a fast path for the common in-range case.
 
-    ``clip(value, name)`` validates shape and finiteness and clamps; a value already inside the bounds is
-    returned as is (as float64) after one pass of Python comparisons, which on the 6-element vectors of a hand
+    ``clip(value, name)`` validates type, shape and finiteness and clamps; a value already inside the bounds is
+    returned as an owned copy after one pass of Python comparisons, which on the 6-element vectors of a hand
     costs about a microsecond, against several for the equivalent numpy calls.
     """
 
@@ -43,11 +79,11 @@ class Bounds:
         self._lo, self._hi = self.lo.tolist(), self.hi.tolist()
 
     def contains(self, values: list[float]) -> bool:
-        """All of ``values`` within the bounds (False for NaN)."""
-        return all(lo <= v <= hi for v, lo, hi in zip(values, self._lo, self._hi))
+        """``values`` has exactly ``n`` entries, all within the bounds (False for NaN and for a short list)."""
+        return len(values) == self.n and all(lo <= v <= hi for v, lo, hi in zip(values, self._lo, self._hi))
 
     def clip(self, value, name: str) -> np.ndarray:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = owned(value, name)
         if arr.shape != (self.n,):
             raise BadValue(f"{name} must have shape ({self.n},), got {arr.shape}")
         values = arr.tolist()
@@ -64,8 +100,8 @@ def clamp(x: np.ndarray, lo, hi) -> np.ndarray:
 
 
 def finite_array(value, shape: tuple[int, ...], name: str) -> np.ndarray:
-    """Like :func:`vector` for any fixed shape."""
-    arr = np.asarray(value, dtype=np.float64)
+    """Like :func:`vector` for any fixed shape (an owned copy)."""
+    arr = owned(value, name)
     if arr.shape != shape:
         raise BadValue(f"{name} must have shape {shape}, got {arr.shape}")
     if not np.isfinite(arr).all():
@@ -77,10 +113,16 @@ def sanitize_reading(value: np.ndarray, last_valid: np.ndarray, bounds: "Bounds 
     """Repair a sensor reading: non-finite entries take the last valid value, the rest are clamped.
 
     Returns the (repaired) array and the flags (:data:`~flags.NONFINITE`, :data:`~flags.CLAMPED`) that apply.
-    ``bounds`` may be ``None`` for an unbounded quantity (only finiteness is checked). The common case, a
-    clean reading, costs one pass of Python comparisons and returns ``value`` itself (as float64).
+    ``bounds`` may be ``None`` for an unbounded quantity (only finiteness is checked). A reading whose shape
+    differs from ``last_valid``'s cannot be repaired (which entries are missing?): :class:`BadValue`. The common
+    case, a clean reading, costs one pass of Python comparisons and returns ``value`` itself (as float64).
     """
-    out = np.asarray(value, dtype=np.float64)
+    try:
+        out = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise BadValue(f"reading must be numbers, got {type(value).__name__} ({exc})") from None
+    if out.shape != last_valid.shape:
+        raise BadValue(f"reading must have shape {last_valid.shape}, got {out.shape}")
     values = out.tolist()
     if bounds is None:
         if all(map(math.isfinite, values)):

@@ -7,6 +7,8 @@ What must hold:
   int8 armband, volts for an amplifier) and ``stamps_ns`` of shape ``(n,)``, non-decreasing. ``n`` may be 0.
 - Rows with a non-finite value are dropped and counted (``faults["nonfinite_sample"]``); samples at the
   sensor's rails are marked in ``saturated`` and set ``flags`` to :data:`~flags.SATURATED`.
+- A block that is not ``(n, channels)`` numbers with ``n`` stamps (a driver or framing bug) cannot be repaired:
+  it is counted (``reading_malformed``) and raises :class:`DeviceFault`.
 - EMG sensors take no commands: ``write()`` is not part of the contract.
 """
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from . import arrays
 from . import flags as F
 from .lifecycle import Device
 
@@ -45,11 +48,10 @@ class EmgSensor(Device):
 
     def read(self) -> EmgBlock:
         self._require_readable()
-        stamps, samples = self._read_raw()
-        samples = np.asarray(samples, dtype=np.float64).reshape(-1, self.channels)
-        stamps = np.asarray(stamps, dtype=np.int64).reshape(-1)
-        if len(stamps) != len(samples):
-            raise ValueError(f"{self._name()}: {len(stamps)} stamps for {len(samples)} samples")
+        try:
+            stamps, samples = self._block(*self._read_raw())
+        except arrays.BadValue as exc:
+            self._malformed_reading(exc)
         if len(stamps) == 0:
             return EmgBlock(samples, stamps)
         lo, hi = self.sample_range
@@ -72,6 +74,21 @@ class EmgSensor(Device):
             samples = np.clip(samples, lo, hi)
         self.samples_delivered += len(samples)
         return EmgBlock(samples, stamps, saturated, flags)
+
+    def _block(self, stamps, samples) -> tuple[np.ndarray, np.ndarray]:
+        """``(stamps (n,) int64, samples (n, channels) float64)``; :class:`arrays.BadValue` if malformed."""
+        try:
+            samples = np.asarray(samples, dtype=np.float64)
+            stamps = np.asarray(stamps, dtype=np.int64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise arrays.BadValue(f"stamps and samples must be numbers ({exc})") from None
+        if samples.size == 0:
+            samples = samples.reshape(0, self.channels)
+        if samples.ndim != 2 or samples.shape[1] != self.channels:
+            raise arrays.BadValue(f"samples must have shape (n, {self.channels}), got {samples.shape}")
+        if len(stamps) != len(samples):
+            raise arrays.BadValue(f"{len(stamps)} stamps for {len(samples)} samples")
+        return stamps, samples
 
     @abstractmethod
     def _read_raw(self) -> tuple[np.ndarray, np.ndarray]:

@@ -27,7 +27,8 @@ class DeviceUnavailable(DeviceError):
 
 
 class DeviceFault(DeviceError):
-    """The device reported a fault of its own (stall, over-current, firmware error)."""
+    """The device reported a fault of its own (stall, over-current, firmware error), or delivered a reading that
+    cannot be repaired (wrong length or shape: counted as ``faults["reading_malformed"]`` before raising)."""
 
 
 class CommandRejected(DeviceError):
@@ -35,6 +36,15 @@ class CommandRejected(DeviceError):
 
     Raised only by devices configured with ``strict=True``; by default the device counts the fault,
     keeps its last safe command and returns what it actually sent.
+    """
+
+
+class InvalidSettings(DeviceError, ValueError):
+    """``create(kind, driver, **settings)`` got a setting the driver does not know or a value it refuses.
+
+    The message names the kind, the driver, the bad setting and every valid one, on one line, so a daemon that
+    catches :class:`DeviceError` can print it as is. Also a ``ValueError``, for callers that caught the
+    driver's own ``ValueError`` before this type existed.
     """
 
 

@@ -7,15 +7,19 @@ What must hold:
   ``vibration`` maps a location in :data:`VIBRATION_LOCATIONS` to a :class:`Vibration` (amplitude 0..1,
   duration s), clipped; a location the glove has no motor for is routed to ``vibration_routing`` if the glove
   declares one, otherwise dropped and counted; ``squeeze`` is 0..1 or ``None`` (unchanged).
-  Returns the command actually sent. A NaN anywhere: nothing new is sent, the fault is counted and the glove
-  is set to its safe command (zero feedback, no vibration), which is returned.
+  Returns the command actually sent (the glove's own arrays, not the caller's). A malformed command (not a
+  ``GloveCommand``, a vibration that is not a mapping of :class:`Vibration`, a non-numeric value, a NaN
+  anywhere): nothing new is sent, the fault is counted (``command_rejected``; ``strict=True`` raises
+  :class:`CommandRejected`) and the glove is set to its safe command (zero feedback, no vibration), which is
+  returned.
 - The safe action releases every brake, stops vibration and releases the squeeze.
 """
 from __future__ import annotations
 
 from abc import abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import ClassVar, Mapping
+from typing import ClassVar
 
 import numpy as np
 
@@ -91,13 +95,16 @@ class DataGlove(Device):
         return sent
 
     def clip(self, cmd: GloveCommand) -> GloveCommand:
+        """The command this glove would send for ``cmd``; :class:`arrays.BadValue` if malformed."""
+        arrays.require(cmd, GloveCommand, "glove command")
         ffb = arrays.clamp(arrays.vector(cmd.force_feedback, 5, "force_feedback"), 0.0, 1.0)
         vib: dict[str, Vibration] = {}
+        if not isinstance(cmd.vibration, Mapping):
+            raise arrays.BadValue(f"vibration must map a location to a Vibration, got {type(cmd.vibration).__name__}")
         for location, v in cmd.vibration.items():
-            amp = float(v.amplitude)
-            dur = float(v.duration_s)
-            if not (np.isfinite(amp) and np.isfinite(dur)):
-                raise arrays.BadValue(f"vibration at {location} is not finite")
+            arrays.require(v, Vibration, f"vibration[{location!r}]")
+            amp = arrays.scalar(v.amplitude, f"vibration[{location!r}].amplitude")
+            dur = arrays.scalar(v.duration_s, f"vibration[{location!r}].duration_s")
             target = location if location in self.vibration_locations else self.vibration_routing.get(location)
             if target is None:
                 self.count_fault("vibration_location_unsupported", f"{self._name()}: no motor at {location!r}")
@@ -108,9 +115,7 @@ class DataGlove(Device):
             vib[target] = merged
         squeeze = None
         if cmd.squeeze is not None:
-            s = float(cmd.squeeze)
-            if not np.isfinite(s):
-                raise arrays.BadValue("squeeze is not finite")
+            s = arrays.scalar(cmd.squeeze, "squeeze")
             if self.has_squeeze:
                 squeeze = min(max(s, 0.0), 1.0)
             else:

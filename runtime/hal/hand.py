@@ -7,11 +7,15 @@ What must hold for every implementation:
   and ``stamp_ns`` on CLOCK_MONOTONIC (or the virtual clock). Non-finite sensor values are replaced by the last
   valid value, out-of-range values clamped to ``force_range``/``limits``; both set ``flags`` and count a fault
   (positions up to ``position_tolerance`` = 2 mrad past a limit are clamped silently: a joint on its stop).
+  A reading of the wrong length cannot be repaired: it is counted (``reading_malformed``) and raises
+  :class:`DeviceFault`. The state the hand keeps (last valid values, the "hold" target) is its own copy.
 - ``write(cmd)`` clips positions to ``limits``, forces to ``[0, max_force]``, torques to ``±max_torque`` and
-  speeds to ``[0, max_speed]``, sends the result and returns it. A command with the wrong shape or a NaN is
-  not sent: the fault is counted, the last safe command is re-sent and returned (``strict=True`` raises
-  :class:`CommandRejected` instead). Torques sent to a hand without the ``"torque"`` capability are dropped
-  and counted; the position part is still sent.
+  speeds to ``[0, max_speed]``, sends the result and returns it. What is sent is the hand's own copy: a caller
+  reusing its buffers cannot change it after validation. A malformed command (not a ``HandCommand``, not
+  numeric, wrong shape, NaN) is not sent: the fault is counted, the last command sent is validated again and
+  re-sent (the safe command if there is none, or if the caller has since changed it) and returned
+  (``strict=True`` raises :class:`CommandRejected` instead). Torques sent to a hand without the ``"torque"``
+  capability are dropped and counted; the position part is still sent.
 - The safe action (``safe_mode``): ``"open"`` drives to ``lower`` at the force floor, ``"hold"`` holds the last
   measured positions, ``"zero_torque"`` sends zero torque (falls back to ``"hold"`` without torque mode).
 """
@@ -115,16 +119,20 @@ class DexterousHand(Device):
         self._require_readable()
         raw = self._read_raw()
         last = self._last_valid
-        pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self._position_tolerated)
+        try:
+            pos, f1 = arrays.sanitize_reading(raw.positions, last.positions, self._position_tolerated)
+            vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None)
+            frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_bounds)
+        except arrays.BadValue as exc:
+            self._malformed_reading(exc)
         if not self._position_bounds.contains(pos.tolist()):
             pos = arrays.clamp(pos, self.limits.lower, self.limits.upper)  # a hair past is not a fault (f1 == 0)
-        vel, f2 = arrays.sanitize_reading(raw.velocities, last.velocities, None)
-        frc, f3 = arrays.sanitize_reading(raw.forces, last.forces, self._force_bounds)
         flags = raw.flags | f1 | f2 | f3
         if f1 | f2 | f3:
             self.count_fault("reading_repaired", f"{self._name()}: reading repaired (flags {f1 | f2 | f3})")
         state = HandState(pos, vel, frc, raw.stamp_ns, flags, raw.status)
-        self._last_valid = state
+        # Kept apart from what the caller gets: the repair values and the "hold" target must stay validated.
+        self._last_valid = HandState(pos.copy(), vel.copy(), frc.copy(), raw.stamp_ns, flags, raw.status)
         return state
 
     # ----------------------------------------------------------------- write
@@ -135,14 +143,15 @@ class DexterousHand(Device):
             sent = self.clip(cmd)
         except arrays.BadValue as exc:
             self._reject(exc)
-            sent = self._last_sent if self._last_sent is not None else self.safe_command()
+            sent = self._fallback_command()
         self._send(sent)
         self._last_sent = sent
         self.commands_sent += 1
         return sent
 
     def clip(self, cmd: HandCommand) -> HandCommand:
-        """The command this hand would send for ``cmd``; raises :class:`arrays.BadValue` if malformed."""
+        """The command this hand would send for ``cmd`` (owned arrays); :class:`arrays.BadValue` if malformed."""
+        arrays.require(cmd, HandCommand, "hand command")
         pos = self._position_bounds.clip(cmd.positions, "positions")
         forces = None if cmd.max_forces is None else self._command_forces.clip(cmd.max_forces, "max_forces")
         torques = None
@@ -154,6 +163,16 @@ class DexterousHand(Device):
                 self.count_fault("torque_unsupported", f"{self._name()}: torque mode not supported; torques dropped")
         speeds = None if cmd.speeds is None else self._command_speeds.clip(cmd.speeds, "speeds")
         return HandCommand(pos, forces, torques, speeds)
+
+    def _fallback_command(self) -> HandCommand:
+        """What a rejected command is replaced by: the last command sent, validated again (the caller holds that
+        object, ``write()`` returned it, and may have changed it since), else the safe command."""
+        if self._last_sent is not None:
+            try:
+                return self.clip(self._last_sent)
+            except arrays.BadValue:
+                pass
+        return self.safe_command()
 
     # ------------------------------------------------------------ safe state
     def safe_command(self) -> HandCommand:

@@ -11,7 +11,8 @@ What must hold:
 - ``read()`` is allowed in ``inactive`` and ``active``; otherwise :class:`DeviceNotReady`.
 - ``write()`` is allowed only in ``active``; otherwise :class:`DeviceNotActive`.
 - A transition that raises leaves the device in ``error`` with the safe action run, never half-way.
-- Faults from bad commands or readings are counted in :attr:`Device.faults` by reason, never lost.
+- Faults from bad commands or readings are counted in :attr:`Device.faults` by reason, never lost; a reading
+  that cannot be repaired (wrong shape) is counted as ``reading_malformed`` and raises :class:`DeviceFault`.
 
 Subclasses implement the ``_on_*`` hooks and :meth:`_safe_action`; they never touch ``_state`` directly.
 """
@@ -19,9 +20,9 @@ from __future__ import annotations
 
 from abc import ABC
 from collections import Counter
-from typing import ClassVar, Literal
+from typing import ClassVar, Literal, NoReturn
 
-from .errors import CommandRejected, DeviceError, DeviceNotActive, DeviceNotReady, LifecycleError
+from .errors import CommandRejected, DeviceError, DeviceFault, DeviceNotActive, DeviceNotReady, LifecycleError
 
 State = Literal["unconfigured", "inactive", "active", "finalized", "error"]
 STATES: tuple[State, ...] = ("unconfigured", "inactive", "active", "finalized", "error")
@@ -100,6 +101,13 @@ class Device(ABC):
         self.count_fault("command_rejected", message)
         if self.strict:
             raise CommandRejected(message) from exc
+
+    def _malformed_reading(self, exc: Exception) -> NoReturn:
+        """A reading that cannot be repaired (wrong length or shape): count it and raise :class:`DeviceFault`."""
+        message = (f"{self._name()}: malformed reading from the driver: {exc}; "
+                   "check the driver's frame decoding or the link, then configure() again")
+        self.count_fault("reading_malformed", message)
+        raise DeviceFault(message) from exc
 
     # ------------------------------------------------------------- guards
     def _require_readable(self) -> None:

@@ -6,15 +6,21 @@ drivers register with :func:`register`.
 
 What must hold: ``create(kind, driver, **settings)`` returns an *unconfigured* device; an unknown kind or
 driver raises :class:`UnknownDriver` whose message lists every registered name; a driver class may declare a
-pydantic ``Settings`` model, in which case settings are validated against it before construction.
+pydantic ``Settings`` model, in which case settings are validated against it before construction. A setting the
+driver does not know, or a value it refuses (its ``Settings`` model's ``ValidationError``, or the ``TypeError``
+/ ``ValueError`` of its constructor), raises :class:`InvalidSettings`, a :class:`DeviceError`, whose one-line
+message names the driver, the bad setting and every valid one.
 """
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 from typing import Any, Callable, TypeVar
 
-from .errors import UnknownDriver
+from pydantic import ValidationError
+
+from .errors import InvalidSettings, UnknownDriver
 from .lifecycle import Device
 
 KINDS: tuple[str, ...] = ("hand", "emg", "stylus", "glove", "arm")
@@ -110,10 +116,46 @@ def driver_class(kind: str, driver: str) -> type[Device]:
     return cls
 
 
-def create(kind: str, driver: str, **settings: Any) -> Device:
-    """Build an unconfigured ``kind`` device of type ``driver`` from its settings."""
-    cls = driver_class(kind, driver)
+def setting_names(cls: type[Device]) -> list[str]:
+    """The settings ``cls`` accepts: its ``Settings`` model's fields, else its constructor's keyword parameters."""
     model = getattr(cls, "Settings", None)
     if model is not None:
-        settings = model.model_validate(settings).model_dump()
-    return cls(**settings)
+        return list(model.model_fields)
+    params = inspect.signature(cls).parameters.values()
+    return [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+
+
+def _invalid(kind: str, driver: str, cls: type[Device], setting: str, detail: str) -> InvalidSettings:
+    where = f"setting {setting!r}: " if setting else ""
+    valid = ", ".join(setting_names(cls)) or "none"
+    return InvalidSettings(f"{kind} driver {driver!r}: {where}{detail}; valid settings: {valid}")
+
+
+def _validation_detail(exc: ValidationError) -> tuple[str, str]:
+    err = exc.errors()[0]
+    setting = ".".join(str(part) for part in err.get("loc", ()))
+    if err.get("type") == "extra_forbidden":
+        return setting, f"unknown setting ({err['msg']})"
+    return setting, f"{err['msg']}, got {err.get('input')!r}"
+
+
+def create(kind: str, driver: str, **settings: Any) -> Device:
+    """Build an unconfigured ``kind`` device of type ``driver`` from its settings (:class:`InvalidSettings` if
+    they are wrong)."""
+    cls = driver_class(kind, driver)
+    model = getattr(cls, "Settings", None)
+    try:
+        if model is not None:
+            settings = model.model_validate(settings).model_dump()
+        else:
+            inspect.signature(cls).bind(**settings)  # unknown or missing settings, named before constructing
+    except ValidationError as exc:
+        raise _invalid(kind, driver, cls, *_validation_detail(exc)) from exc
+    except TypeError as exc:
+        raise _invalid(kind, driver, cls, "", str(exc)) from exc
+    try:
+        return cls(**settings)
+    except ValidationError as exc:  # a driver that validates inside its constructor
+        raise _invalid(kind, driver, cls, *_validation_detail(exc)) from exc
+    except (TypeError, ValueError) as exc:
+        raise _invalid(kind, driver, cls, "", f"{type(exc).__name__}: {exc}") from exc

@@ -4,7 +4,9 @@ What must hold:
 - ``read()`` returns a :class:`StylusState`: ``position`` (m, (3,)), ``rotation`` (3 × 3, orthonormal),
   ``buttons`` (int bitmask, bit 0 = first button) and ``stamp_ns``.
 - ``write(force)`` takes a 3-vector in N, scales it down to ``max_force`` in norm (direction kept), sends it and
-  returns what was sent. A non-finite force sends zero force, counts the fault and returns zeros.
+  returns what was sent (the stylus's own array, not the caller's). A malformed force (not numeric, wrong
+  shape, NaN or infinity) sends zero force, counts the fault (``command_rejected``; ``strict=True`` raises
+  :class:`CommandRejected`) and returns zeros.
 - The safe action sends zero force.
 """
 from __future__ import annotations

@@ -9,7 +9,7 @@ import importlib
 import pkgutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from teleimpedance.runtime.hal import Device
 
@@ -25,6 +25,10 @@ class Subject:
     advance: Callable[[float], None] = _no_wait
     #: Called after the suite is done with the device (close ptys, stop emulators).
     cleanup: Callable[[], None] = field(default=lambda: None)
+    #: What the device itself last received, observed on the device's side of ``_send`` (the memory device's
+    #: record, the simulator's target, the emulator's registers), never from ``write()``'s return value: for a
+    #: hand, joint positions in rad (``None`` before anything arrived). Every hand implementation provides it.
+    received: Callable[[], Any] | None = None
 
 
 def implementations(kind_list: str) -> list[tuple[str, Callable[[], Subject]]]:
@@ -36,3 +40,14 @@ def implementations(kind_list: str) -> list[tuple[str, Callable[[], Subject]]]:
             module = importlib.import_module(f"tests.contracts.{info.name}")
             found.extend(getattr(module, kind_list, []))
     return found
+
+
+def eventually(check: Callable[[], bool], advance: Callable[[float], None], timeout_s: float = 5.0,
+               step_s: float = 0.005) -> bool:
+    """Let device time pass in ``step_s`` steps until ``check()`` holds; False if it still fails after
+    ``timeout_s`` of device time (immediate for in-process devices, real time for emulated links)."""
+    for _ in range(int(timeout_s / step_s) + 1):
+        if check():
+            return True
+        advance(step_s)
+    return check()

@@ -9,6 +9,8 @@ import itertools
 import time
 
 from teleimpedance.drivers.inspire import InspireCanHand, InspireSerialHand
+from teleimpedance.drivers.inspire import registers as R
+from teleimpedance.drivers.inspire import units
 from teleimpedance.hal_sim.inspire_emulator import InspireEmulator, KinematicBackend
 
 from .harness import Subject
@@ -29,12 +31,22 @@ def _advance_for(hand):
     return advance
 
 
+def _angle_set(emu: InspireEmulator):
+    """The emulated hand's ANGLE_SET register, as flexion in rad (what reached the firmware over the wire)."""
+    def received():
+        with emu.lock:
+            counts = emu.firmware.get(R.ANGLE_SET)
+        return units.counts_to_flexion(counts)
+
+    return received
+
+
 def serial_subject() -> Subject:
     emu = InspireEmulator(backend=KinematicBackend())
     path = emu.serve_pty()
     emu.start()
     hand = InspireSerialHand(path)
-    return Subject(hand, _advance_for(hand), emu.close)
+    return Subject(hand, _advance_for(hand), emu.close, _angle_set(emu))
 
 
 def can_subject() -> Subject:
@@ -43,7 +55,7 @@ def can_subject() -> Subject:
     emu.serve_can(channel, interface="virtual")
     emu.start()
     hand = InspireCanHand(channel, interface="virtual")
-    return Subject(hand, _advance_for(hand), emu.close)
+    return Subject(hand, _advance_for(hand), emu.close, _angle_set(emu))
 
 
 HAND = [("inspire-serial", serial_subject), ("inspire-can", can_subject)]

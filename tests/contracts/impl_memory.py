@@ -5,7 +5,16 @@ from teleimpedance.hal_sim import memory
 
 from .harness import Subject
 
-HAND = [("memory", lambda: Subject(memory.MemoryHand()))]
+
+
+def _memory_hand() -> Subject:
+    hand = memory.MemoryHand()
+    return Subject(hand, received=lambda: hand.sent[-1].positions if hand.sent else None)
+
+
+HAND = [("memory", _memory_hand)]
+
+
 def _memory_emg() -> Subject:
     """A memory EMG whose ``advance`` pushes rate-exact ramp samples (a stand-in acquisition)."""
     emg = memory.MemoryEmg(channels=8, rate_hz=200.0)

@@ -4,18 +4,25 @@ from teleimpedance.hal_sim.glove import SimGlove
 from teleimpedance.hal_sim.hand import SimHand
 from teleimpedance.runtime.clock import VirtualClock
 
+import numpy as np
+
 from .harness import Subject
+
+
+def _target(hand: SimHand):
+    """The position target the simulated firmware is ramping to (rad)."""
+    return lambda: None if hand.firmware is None else np.array(hand.firmware.target, dtype=float)
 
 
 def _lockstep_hand() -> Subject:
     hand = SimHand("soft_bottle")
-    return Subject(hand, advance=hand.world.advance)
+    return Subject(hand, advance=hand.world.advance, received=_target(hand))
 
 
 def _realtime_hand() -> Subject:
     wall = VirtualClock()
     hand = SimHand("hard_bottle", realtime=True, clock=wall)
-    return Subject(hand, advance=lambda s: wall.advance(int(s * 1e9)))
+    return Subject(hand, advance=lambda s: wall.advance(int(s * 1e9)), received=_target(hand))
 
 
 def _glove(motors: str):

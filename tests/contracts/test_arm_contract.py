@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from teleimpedance.runtime.hal import Arm, ArmCommand
+from teleimpedance.runtime.hal import Arm, ArmCommand, CommandRejected
 
 from .lifecycle_checks import activate, check_lifecycle
 
@@ -41,3 +42,44 @@ def test_nan_holds_the_pose_at_safe_stiffness(arm_subject):
     np.testing.assert_allclose(sent.position, here, atol=1e-3)
     np.testing.assert_allclose(sent.stiffness, arm.safe_stiffness)
     assert arm.faults["command_rejected"] == 1
+
+
+def test_reused_buffers_cannot_change_what_was_sent_or_the_hold_pose(arm_subject):
+    arm = activate(arm_subject)
+    pos, rot, k = np.array([0.3, 0.0, 0.3]), np.eye(3), np.full(6, 100.0)
+    sent = arm.write(ArmCommand(pos, rot, k))
+    for mine, theirs in ((sent.position, pos), (sent.rotation, rot), (sent.stiffness, k)):
+        assert not np.shares_memory(mine, theirs)
+    state = arm.read()
+    here = state.position.copy()
+    state.position[:] = np.nan  # a caller scribbling on its reading must not become the hold target
+    safe = arm.write(ArmCommand(np.array([np.nan, 0.0, 0.0])))
+    np.testing.assert_allclose(safe.position, here)
+    assert np.isfinite(safe.rotation).all()
+
+
+def _malformed_arm_commands():
+    pos = np.array([0.3, 0.0, 0.3])
+    return {
+        "None": None,
+        "a bare array": pos.copy(),
+        "string position": ArmCommand("abc"),
+        "string rotation": ArmCommand(pos.copy(), rotation="identity"),
+        "rotation 3-vector": ArmCommand(pos.copy(), rotation=np.zeros(3)),
+        "short stiffness": ArmCommand(pos.copy(), stiffness=[1.0, 2.0]),
+        "string damping": ArmCommand(pos.copy(), damping="critical"),
+    }
+
+
+def test_malformed_commands_are_typed_rejections_never_bare_errors(arm_subject):
+    arm = activate(arm_subject)
+    here = arm.read().position
+    for n, (what, cmd) in enumerate(_malformed_arm_commands().items(), start=1):
+        sent = arm.write(cmd)
+        np.testing.assert_allclose(sent.position, here, atol=1e-3, err_msg=what)
+        np.testing.assert_allclose(sent.stiffness, arm.safe_stiffness, err_msg=what)
+        assert arm.faults["command_rejected"] == n, what
+    arm.strict = True
+    for what, cmd in _malformed_arm_commands().items():
+        with pytest.raises(CommandRejected):
+            arm.write(cmd)

@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from teleimpedance.runtime.hal import VIBRATION_LOCATIONS, DataGlove, GloveCommand, Vibration
+from teleimpedance.runtime.hal import VIBRATION_LOCATIONS, CommandRejected, DataGlove, GloveCommand, Vibration
 
 from .lifecycle_checks import activate, check_lifecycle
 
@@ -67,3 +68,42 @@ def test_deactivate_releases_everything(glove_subject):
     g.deactivate()
     np.testing.assert_allclose(g.last_command.force_feedback, 0.0)
     assert g.last_command.vibration == {}
+
+
+def test_a_reused_feedback_buffer_cannot_change_what_was_sent(glove_subject):
+    g = activate(glove_subject)
+    buf = np.full(5, 0.4)
+    sent = g.write(GloveCommand(buf))
+    assert not np.shares_memory(sent.force_feedback, buf)
+    buf[1] = np.nan
+    np.testing.assert_allclose(g.last_command.force_feedback, 0.4)
+
+
+def _malformed_glove_commands(g):
+    loc = g.vibration_locations[0]
+    return {
+        "None": None,
+        "a bare array": np.zeros(5),
+        "string feedback": GloveCommand("abc"),
+        "four levels": GloveCommand(np.zeros(4)),
+        "vibration as a tuple of pairs": GloveCommand(np.zeros(5), ((loc, Vibration(0.5, 0.1)),)),
+        "vibration value a tuple": GloveCommand(np.zeros(5), {loc: (0.5, 0.1)}),
+        "string amplitude": GloveCommand(np.zeros(5), {loc: Vibration("loud", 0.1)}),
+        "NaN duration": GloveCommand(np.zeros(5), {loc: Vibration(0.5, float("nan"))}),
+        "string squeeze": GloveCommand(np.zeros(5), squeeze="tight"),
+        "list squeeze": GloveCommand(np.zeros(5), squeeze=[0.5, 0.5]),
+    }
+
+
+def test_malformed_commands_are_typed_rejections_never_bare_errors(glove_subject):
+    g = activate(glove_subject)
+    for n, (what, cmd) in enumerate(_malformed_glove_commands(g).items(), start=1):
+        g.write(GloveCommand(np.full(5, 0.5)))
+        sent = g.write(cmd)
+        np.testing.assert_allclose(sent.force_feedback, 0.0, err_msg=what)
+        assert sent.vibration == {}, what
+        assert g.faults["command_rejected"] == n, what
+    g.strict = True
+    for what, cmd in _malformed_glove_commands(g).items():
+        with pytest.raises(CommandRejected):
+            g.write(cmd)

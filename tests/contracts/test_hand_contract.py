@@ -6,6 +6,7 @@ import pytest
 
 from teleimpedance.runtime.hal import HAND_JOINT_NAMES, CommandRejected, DexterousHand, HandCommand, flags
 
+from .harness import eventually
 from .lifecycle_checks import activate, check_lifecycle
 
 
@@ -86,12 +87,93 @@ def test_strict_mode_raises_a_typed_error(hand_subject):
         hand.write(HandCommand(np.full(6, np.nan)))
 
 
-def test_deactivate_runs_the_safe_action(hand_subject):
+def _received(subject):
+    assert subject.received is not None, "a hand implementation must give its Subject a received() observer"
+    return subject.received()
+
+
+def _arrives(subject, expected, atol=4e-3) -> bool:
+    """``expected`` (rad) reaches the device itself; 4 mrad covers the Inspire's 1000-count quantisation."""
+    def check() -> bool:
+        got = _received(subject)
+        return got is not None and np.allclose(got, expected, atol=atol)
+
+    return eventually(check, subject.advance)
+
+
+def test_deactivate_sends_the_open_safe_command_to_the_device(hand_subject):
     hand = activate(hand_subject)
-    hand.write(HandCommand(hand.limits.upper.copy()))
+    assert hand.safe_mode == "open"
+    lower, upper = hand.limits
+    mid = (lower + upper) / 2
+    hand.write(HandCommand(mid.copy()))
+    assert _arrives(hand_subject, mid), f"the observer never saw the command: {_received(hand_subject)}"
     hand.deactivate()
     assert hand.state == "inactive"
-    assert hand.safe_command().positions.shape == (6,)
+    assert _arrives(hand_subject, lower), f"safe action sent {_received(hand_subject)}, expected {lower}"
+
+
+def test_hold_safe_action_sends_the_measured_positions_to_the_device(hand_subject):
+    hand = activate(hand_subject)
+    hand.safe_mode = "hold"
+    lower, upper = hand.limits
+    quarter = lower + (upper - lower) / 4
+    hand.write(HandCommand(quarter.copy()))
+    assert _arrives(hand_subject, quarter)
+    hand_subject.advance(0.05)
+    measured = hand.read().positions.copy()
+    hand.read().positions[:] = np.nan  # a caller scribbling on its reading must not reach the hold target
+    hand.deactivate()
+    assert _arrives(hand_subject, measured), f"safe action sent {_received(hand_subject)}, measured {measured}"
+
+
+def test_a_reused_command_buffer_cannot_change_what_reaches_the_device(hand_subject):
+    hand = activate(hand_subject)
+    lower, upper = hand.limits
+    mid = (lower + upper) / 2
+    buf = mid.copy()
+    cmd = HandCommand(buf, max_forces=np.full(6, 1.0))
+    sent = hand.write(cmd)
+    assert not np.shares_memory(sent.positions, buf) and not np.shares_memory(sent.max_forces, cmd.max_forces)
+    buf[2] = np.nan  # the caller reuses its buffer for the next cycle, and that one is bad
+    again = hand.write(cmd)
+    assert hand.faults["command_rejected"] == 1
+    np.testing.assert_allclose(again.positions, mid)
+    assert _arrives(hand_subject, mid)
+    again.positions[1] = np.nan  # the caller scribbles on what write() returned
+    third = hand.write(cmd)  # still bad: the re-sent command must be validated again, not taken as is
+    assert hand.faults["command_rejected"] == 2
+    assert np.isfinite(third.positions).all()
+    np.testing.assert_allclose(third.positions, hand.safe_command().positions)
+    assert _arrives(hand_subject, third.positions)
+
+
+def _malformed_hand_commands(hand):
+    mid = (hand.limits.lower + hand.limits.upper) / 2
+    return {
+        "string positions": HandCommand("abc"),
+        "None instead of a command": None,
+        "a bare array": mid.copy(),
+        "string max_forces": HandCommand(mid.copy(), max_forces="strong"),
+        "dict speeds": HandCommand(mid.copy(), speeds={"little": 1.0}),
+        "nested positions": HandCommand([mid.tolist()]),
+        "ragged positions": HandCommand([0.1, [0.2, 0.3], 0.4, 0.5, 0.6, 0.7]),
+        "None torques": HandCommand(mid.copy(), torques=[None] * 6),
+    }
+
+
+def test_malformed_commands_are_typed_rejections_never_bare_errors(hand_subject):
+    hand = activate(hand_subject)
+    mid = (hand.limits.lower + hand.limits.upper) / 2
+    good = hand.write(HandCommand(mid.copy()))
+    for n, (what, cmd) in enumerate(_malformed_hand_commands(hand).items(), start=1):
+        sent = hand.write(cmd)
+        assert hand.faults["command_rejected"] == n, what
+        np.testing.assert_allclose(sent.positions, good.positions, err_msg=what)
+    hand.strict = True
+    for what, cmd in _malformed_hand_commands(hand).items():
+        with pytest.raises(CommandRejected):
+            hand.write(cmd)
 
 
 def test_fail_enters_error_and_configure_recovers(hand_subject):

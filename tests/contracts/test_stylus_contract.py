@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from teleimpedance.runtime.hal import HapticStylus
+from teleimpedance.runtime.hal import CommandRejected, HapticStylus
 
 from .lifecycle_checks import activate, check_lifecycle
 
@@ -49,3 +50,35 @@ def test_deactivate_zeroes_the_force(stylus_subject):
     st.write(np.array([1.0, 0.0, 0.0]))
     st.deactivate()
     np.testing.assert_allclose(st.last_force, 0.0)
+
+
+def test_a_reused_force_buffer_cannot_change_what_was_sent(stylus_subject):
+    st = activate(stylus_subject)
+    buf = np.array([0.1, 0.2, 0.3])
+    sent = st.write(buf)
+    assert not np.shares_memory(sent, buf) and not np.shares_memory(st.last_force, buf)
+    buf[0] = np.nan
+    np.testing.assert_allclose(st.last_force, [0.1, 0.2, 0.3])
+
+
+MALFORMED_FORCES = {
+    "string": "abc",
+    "None": None,
+    "list with a string": [1.0, "x", 2.0],
+    "dict": {"x": 1.0},
+    "four components": np.zeros(4),
+    "3x1 column": np.zeros((3, 1)),
+}
+
+
+def test_malformed_forces_are_typed_rejections_never_bare_errors(stylus_subject):
+    st = activate(stylus_subject)
+    for n, (what, force) in enumerate(MALFORMED_FORCES.items(), start=1):
+        st.write(np.array([0.5, 0.0, 0.0]))
+        sent = st.write(force)
+        np.testing.assert_allclose(sent, 0.0, err_msg=what)
+        assert st.faults["command_rejected"] == n, what
+    st.strict = True
+    for what, force in MALFORMED_FORCES.items():
+        with pytest.raises(CommandRejected):
+            st.write(force)
