@@ -32,3 +32,33 @@ def test_json_mode_writes_one_event_object_per_line():
 
 def test_without_a_writer_events_go_nowhere_and_do_not_fail():
     EventOut(None, True, "master")("presence", "follower appeared", role="follower")
+
+
+def test_device_errors_at_shutdown_are_counted_and_reported_not_swallowed():
+    from tests.test_daemons_status_job import build
+
+    from teleimpedance.runtime.clock import VirtualClock
+    from teleimpedance.runtime.scheduler import Scheduler
+
+    daemon, transport, r, w = build("follower", True)
+    daemon.attach(Scheduler(1000, VirtualClock(), gc_policy="normal"))
+    hand = daemon.hand
+
+    def broken(step):
+        def fail():
+            raise RuntimeError(f"{step}: port vanished")
+        return fail
+
+    hand.deactivate, hand.finalize = broken("deactivate"), broken("finalize")
+    try:
+        daemon.shutdown()
+        lines = os.read(r, 1 << 16).decode().splitlines()
+    finally:
+        transport.close()
+        os.close(r), os.close(w)
+    problems = [e for e in map(json.loads, lines) if e["event"] == "device_problem"]
+    assert [(e["step"], e["device"]) for e in problems] == [("deactivate", "hand/MemoryHand"), ("finalize", "hand/MemoryHand")]
+    assert problems[1]["error"] == "RuntimeError('finalize: port vanished')"
+    s = daemon.full_status()
+    assert s["device_problems"]["count"] == 2 and s["device_problems"]["newest"] == [
+        {k: e[k] for k in ("device", "step", "error")} for e in problems]

@@ -223,3 +223,12 @@ def test_the_link_task_order_keeps_the_trip_bound():
     run(link, 200)
     assert first(link.modes, FollowerMode.SAFE, after=95 * MS) == 95 * MS + TIMEOUT + MS
     assert wd.last_command_ns == 95 * MS
+
+
+def test_after_a_stall_of_the_followers_own_loop_only_the_fresh_command_is_applied():
+    wd = active_watchdog()
+    # the follower's loop stalled from 50 to 85 ms; the ring holds commands sent at 55 .. 85 ms
+    applied = [wd.offer(1, 12 + k, 85 * MS, (30 - 5 * k) * MS) for k in range(7)]
+    assert applied == [False, False, True, True, True, True, True]  # 30 and 25 ms old: not fresh
+    assert wd.update(85 * MS) == FollowerMode.ACTIVE and wd.counters.trips == 0 and wd.counters.stale == 2
+    assert wd.last_command_ns == 85 * MS

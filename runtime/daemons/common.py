@@ -61,11 +61,15 @@ class StatusWriter:
         return True
 
     def event(self, kind: str, **fields) -> bool:
+        return self.line(self.event_text(kind, fields))
+
+    def event_text(self, kind: str, fields: dict) -> str:
+        """The JSON line of an event (the truncated form if it would not fit in one write)."""
         text = json.dumps({"event": kind, **fields}, default=_json_default)
         if len(text.encode()) + 1 > PIPE_BUF:
             self.truncated += 1
             text = json.dumps({"event": kind, "truncated_bytes": len(text.encode()), "t_ns": fields.get("t_ns")})
-        return self.line(text)
+        return text
 
 
 class EventOut:

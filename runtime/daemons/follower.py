@@ -11,7 +11,8 @@ Tasks, in tick order (each timed by the scheduler; rates from the rig file):
     impedance) towards the target; write its command when active, the latched safe command when safe, nothing
     in error. Contact onsets become vibration events.
 ``state`` / ``feedback`` / ``ping`` / ``status``
-    publish hand state, feedback, pings and the status message; the status task also writes one status line.
+    publish hand state, feedback, pings and the status message; the status task also writes one status line
+    (a status is spread over several ticks, one piece each: :meth:`~.base.DaemonBase.status_step`).
 
 The link, watchdog, ping, status and stop plumbing is :class:`~.base.FollowerBase`'s; this module adds the hand,
 its pipeline and the feedback.
@@ -232,5 +233,5 @@ class FollowerDaemon(FollowerBase):
         self._set_mode(wire.FollowerMode.SAFE, now)
         try:
             self.sent = self.hand.write(self.safe_command)
-        except Exception:
-            pass
+        except Exception as exc:
+            self._device_problem(self.hand, "safe command at stop", exc)

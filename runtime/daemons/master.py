@@ -32,7 +32,7 @@ from ..task import FunctionTask
 from ..timing import TimingStat
 from ..transport import wire
 from ..transport.latency import EndToEnd
-from .base import MasterBase, window_ms
+from .base import MasterBase
 from .common import Recent, StatusWriter, every, finite_or_none
 
 CONTROL_MODES = {"position": wire.ControlMode.POSITION, "fixed": wire.ControlMode.FIXED_IMPEDANCE,
@@ -141,7 +141,7 @@ class MasterDaemon(MasterBase):
     def status(self) -> dict:
         fs = self.follower_state
         fb = self.feedback
-        g2a_p50, g2a_p99 = window_ms(self.glove_to_applied, 50, 99)
+        g2a_p50, g2a_p99 = self._window_ms(self.glove_to_applied, 50, 99)
         return {
             "role": "master", "rig": self.t.rig, "mode": self.mode, "error": self.error,
             "control_mode": self.cfg.control_mode, "follower_present": self.presence.present("follower"),
@@ -157,9 +157,12 @@ class MasterDaemon(MasterBase):
             "bad_payloads": self._bad_payloads(),
             "latency": self._latency_status(
                 glove_to_applied_p50_ms=g2a_p50, glove_to_applied_p99_ms=g2a_p99,
-                contact_to_vibration_p50_ms=window_ms(self.contact_to_vibration, 50)[0]),
+                contact_to_vibration_p50_ms=self._window_ms(self.contact_to_vibration, 50)[0]),
             "loop": self._loop_status(),
         }
+
+    def _status_windows(self) -> list:
+        return super()._status_windows() + [(self.glove_to_applied, (50, 99)), (self.contact_to_vibration, (50,))]
 
     def _latency_histograms(self) -> dict:
         return {"state_age": self.state_age, "glove_to_applied": self.e2e.glove_to_applied,

@@ -8,11 +8,13 @@ Times are the follower's clock. Each command is offered with the tick time at wh
 
 What must hold:
 - Start in ``SAFE`` with reason ``NO_COMMAND_YET``.
-- ``ACTIVE`` → ``SAFE`` (reason ``STALE``) at the first check at which the newest accepted command's time is
-  more than ``timeout_ns`` ago. :meth:`CommandWatchdog.update` checks once per control tick, and every
-  :meth:`CommandWatchdog.offer` checks first, before it judges its command: so the hand is safe within the
-  timeout plus one control cycle of the newest command's time, and a command taken on the first stale tick
-  (a new master's first one, say) finds the watchdog already safe.
+- ``ACTIVE`` → ``SAFE`` (reason ``STALE``) at the first check at which the newest fresh command's time is
+  more than ``timeout_ns`` ago. :meth:`CommandWatchdog.update` checks once per control tick, after the tick's
+  offers: so the hand is safe within the timeout plus one control cycle of the newest command's time. A
+  command from another source runs the check first, before it is judged: a new master's first command taken
+  on the first stale tick finds the watchdog already safe, and must earn the resume. (A command of the current
+  source does not: after a stall of the follower's own loop, the ring's old commands are not fresh and are
+  dropped, but its newest one is, and keeps the follower active.)
 - :meth:`CommandWatchdog.offer` accepts a command only if it is newer than the newest one of the current source
   (older ones and duplicates are counted as reordered and dropped; missing ones are counted as gaps). A command
   from a new source (a restarted master) is adopted only once the watchdog is safe; until then it is counted
@@ -71,7 +73,8 @@ class CommandWatchdog:
     def offer(self, source: int, seq: int, recv_ns: int, age_ns: int = 0) -> bool:
         """Register a decoded command taken at ``recv_ns``, ``age_ns`` old; ``True`` if it may be applied (newest
         of its source, fresh, and the watchdog is active)."""
-        self.update(recv_ns)
+        if source != self.seq.source:
+            self.update(recv_ns)  # a current source that is stale trips before another one can be adopted
         adopt = self.mode != FollowerMode.ACTIVE
         if self.seq.source is not None and source != self.seq.source and adopt:
             self.streak = 0
