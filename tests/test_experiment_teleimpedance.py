@@ -6,6 +6,7 @@ the CLI run documented in docs/teleimpedance.md.
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -45,6 +46,27 @@ def test_estimated_stiffness_tracks_commanded_activation(quick_run):
     assert report["stiffness_tracking"]["correlation_activation_vs_a"] >= 0.9
     assert report["stiffness_tracking"]["samples"] == len(traces["t"])  # a command was sent on every tick
     assert report["arm"]["torque_saturated_steps"] == 0 and report["arm"]["faults"] == {}
+
+
+def test_tracking_is_reported_per_phase_against_the_target_stiffness(quick_run):
+    report, traces = quick_run
+    cal, tracking = report["calibration"], report["stiffness_tracking"]
+    for name, p in report["phases"].items():
+        # ā* by hand: eq. 4 of the (constant, after the ramp) commanded activation, eq. 5 with the calibrated ρ range
+        rho = math.expm1(cal["beta"] * p["activation_mean"]) / math.expm1(cal["beta"])
+        assert p["a_target_mean"] == pytest.approx((rho - cal["rho_min"]) / (cal["rho_max"] - cal["rho_min"]),
+                                                   abs=1e-6)
+        assert p["a_error_mean"] == pytest.approx(p["a_mean"] - p["a_target_mean"], abs=1e-9)
+        assert abs(p["a_error_mean"]) <= p["a_abs_error_mean"] <= abs(p["a_error_mean"]) + 3 * p["a_std"]
+        assert tracking["abs_error_mean_by_phase"][name] == p["a_abs_error_mean"]
+    low, high = report["phases"]["low"], report["phases"]["high"]
+    assert low["a_abs_error_mean"] < 0.04  # noise only (std 0.02)
+    # at 0.7 MVC ā runs about 0.09 below ā*: u_scale is the 95th percentile of the MVC envelope, so ū is
+    # compressed to about 0.84 of the commanded activation (docs/teleimpedance.md)
+    assert -0.13 < high["a_error_mean"] < -0.05 and high["a_abs_error_mean"] < 0.13
+    assert tracking["abs_error_mean"] == pytest.approx((low["a_abs_error_mean"] + high["a_abs_error_mean"]) / 2,
+                                                       rel=0.05)  # equal steady windows
+    assert len(traces["a_target"]) == len(traces["t"])
 
 
 def test_plots_are_png_files(quick_run, tmp_path):

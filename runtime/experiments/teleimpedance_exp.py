@@ -12,9 +12,11 @@ virtual clock, at 1 kHz:
    Per tick: SimEmg (200 Hz) → Luo task (eqs. 1-5) → ā → ``StiffnessMap`` → arm stiffness; stylus pose →
    ``WorkspaceMap`` → arm target; arm wrench → ``ForceFeedback`` → stylus force. The arm runs its Cartesian
    impedance controller every physics step.
-3. Report (JSON keys in docs/teleimpedance.md): stiffness tracking (Pearson correlation of the commanded
-   activation with the estimated ā over both phases), per phase the commanded stiffness, the stiffness
-   measured from the push (force / deflection), the deflection, sweep tracking error and contact forces.
+3. Report (JSON keys in docs/teleimpedance.md): stiffness tracking, per phase as the mean |ā − ā*| against
+   the target ā* (eqs. 4-5 applied to the commanded activation, the ā a noise-free pipeline would give) and
+   over both phases as the Pearson correlation of activation and ā (with two levels that mostly measures the
+   one step between them); per phase the commanded stiffness, the stiffness measured from the push (force /
+   deflection), the deflection, sweep tracking error and contact forces.
 
 This module imports only the standard library at the top (numpy and MuJoCo inside :func:`run_experiment`), so
 building the CLI stays fast.
@@ -242,6 +244,7 @@ def run_experiment(settings: Settings = Settings(), progress=None) -> tuple[dict
     wall = time.perf_counter() - wall
     used = state["i"]
     traces = {k: v[:used] for k, v in rec.items()}
+    traces["a_target"] = target_a(params, traces["activation"])
     report = _report(settings, params, phases, traces, arm, sched, wall, total_s)
     return report, traces
 
@@ -251,6 +254,16 @@ def _window(t, lo: float, hi: float):
     return (t >= lo) & (t < hi)
 
 
+def target_a(params, activation):
+    """ā* for a commanded activation (fraction of MVC): eqs. 4-5 with the calibrated ρ range, no noise, no lag."""
+    import numpy as np
+
+    from teleimpedance.tasks.emg_luo import activation as rho_of, stiffness
+
+    return stiffness(rho_of(np.clip(activation, 0.0, 1.0), params.beta), params.rho_min, params.rho_max,
+                     params.a_min, params.a_max)
+
+
 def _report(settings: Settings, params, phases, tr: dict, arm, sched, wall_s: float, total_s: float) -> dict:
     import numpy as np
 
@@ -258,12 +271,15 @@ def _report(settings: Settings, params, phases, tr: dict, arm, sched, wall_s: fl
     u = _push_vector(settings.push_axis, 1.0)
     valid = np.isfinite(tr["k_cmd"])
     corr = float(np.corrcoef(tr["activation"][valid], tr["a"][valid])[0, 1])
+    a_err = tr["a"] - tr["a_target"]
+    steady_all = np.zeros(len(t), dtype=bool)
     out_phases = {}
     for p in phases:
         base = _window(t, p.push_start_s - settings.baseline_s, p.push_start_s)
         load = _window(t, p.push_end_s - settings.measure_s, p.push_end_s)
         push_win = _window(t, p.push_start_s, p.push_end_s)
         steady = _window(t, p.start_s + settings.ramp_s + 0.5, p.end_s)
+        steady_all |= steady
         x0 = tr["position"][base].mean(axis=0)
         x1 = tr["position"][load].mean(axis=0)
         deflection = float((x1 - x0) @ u)
@@ -274,6 +290,9 @@ def _report(settings: Settings, params, phases, tr: dict, arm, sched, wall_s: fl
             "activation_mean": float(tr["activation"][steady].mean()),
             "a_mean": float(tr["a"][steady].mean()),
             "a_std": float(tr["a"][steady].std()),
+            "a_target_mean": float(tr["a_target"][steady].mean()),
+            "a_error_mean": float(a_err[steady].mean()),
+            "a_abs_error_mean": float(np.abs(a_err[steady]).mean()),
             "stiffness_commanded_n_per_m": k_cmd,
             "stiffness_commanded_std_n_per_m": float(tr["k_cmd"][load].std()),
             "push_n": settings.push_n,
@@ -309,6 +328,8 @@ def _report(settings: Settings, params, phases, tr: dict, arm, sched, wall_s: fl
         "calibration": {"u_scale": params.u_scale, "rho_min": params.rho_min, "rho_max": params.rho_max,
                         "beta": params.beta, "a_min": params.a_min, "a_max": params.a_max},
         "stiffness_tracking": {
+            "abs_error_mean": float(np.abs(a_err[steady_all]).mean()),
+            "abs_error_mean_by_phase": {name: p["a_abs_error_mean"] for name, p in out_phases.items()},
             "correlation_activation_vs_a": corr,
             "samples": int(valid.sum()),
         },
@@ -340,9 +361,10 @@ def write_plots(report: dict, traces: dict, out_dir: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(9, 3.5))
     ax.plot(t, traces["activation"], label="commanded co-contraction (fraction of MVC)", lw=1.5)
+    ax.plot(t, traces["a_target"], "k--", label="target ā* (eqs. 4-5 of the commanded activation)", lw=0.8)
     ax.plot(t, traces["a"], label="estimated stiffness ā (Luo eqs. 1-5)", lw=0.8)
-    r = report["stiffness_tracking"]["correlation_activation_vs_a"]
-    ax.set(xlabel="time (s)", ylabel="0..1", title=f"Operator stiffness tracking (correlation {r:.3f})")
+    errs = ", ".join(f"{name} {e:.3f}" for name, e in report["stiffness_tracking"]["abs_error_mean_by_phase"].items())
+    ax.set(xlabel="time (s)", ylabel="0..1", title=f"Operator stiffness tracking: mean |ā − ā*| {errs}")
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     paths.append(out_dir / "activation.png")
@@ -453,21 +475,23 @@ def run(args) -> int:
 
         report, traces = run_experiment(settings, progress)
     table = Table(title="EMG tele-impedance: low vs high co-contraction")
-    for col in ("phase", "co-contraction", "ā", "K commanded N/m", "K measured N/m", "deflection mm",
-                "sweep RMS mm", "contact N"):
+    for col in ("phase", "co-contraction", "ā", "ā*", "|ā−ā*|", "K commanded N/m", "K measured N/m",
+                "deflection mm", "sweep RMS mm", "contact N"):
         table.add_column(col, justify="right")
     for name, p in report["phases"].items():
         sw = p.get("sweep", {})
-        table.add_row(name, f"{p['co_contraction']:.2f}", f"{p['a_mean']:.3f}",
-                      f"{p['stiffness_commanded_n_per_m']:.0f}", f"{p['stiffness_measured_n_per_m']:.0f}",
+        table.add_row(name, f"{p['co_contraction']:.2f}", f"{p['a_mean']:.3f}", f"{p['a_target_mean']:.3f}",
+                      f"{p['a_abs_error_mean']:.3f}", f"{p['stiffness_commanded_n_per_m']:.0f}", f"{p['stiffness_measured_n_per_m']:.0f}",
                       f"{p['deflection_m'] * 1000:.2f}",
                       f"{sw['tracking_rms_m'] * 1000:.1f}" if sw else "-",
                       f"{sw['contact_force_mean_n']:.1f}" if sw else "-")
     out = Console()
     out.print(table)
     s = report["summary"]
-    out.print(f"stiffness tracking: correlation(activation, ā) = "
-              f"{report['stiffness_tracking']['correlation_activation_vs_a']:.3f}; deflection low/high = "
+    tracking = report["stiffness_tracking"]
+    out.print(f"stiffness tracking: mean |ā − ā*| = {tracking['abs_error_mean']:.3f} "
+              f"(correlation(activation, ā) over both phases {tracking['correlation_activation_vs_a']:.3f}, "
+              f"mostly the one step between them); deflection low/high = "
               f"{s['deflection_ratio_low_over_high']:.2f}; "
               f"{report['timing']['simulated_s']:.1f} s simulated in {report['timing']['wall_s']:.1f} s")
     if args.json is not None:
