@@ -77,9 +77,12 @@ class DaemonProcess:
                     if predicate(e):
                         return e
                 left = end - time.monotonic()
-                if left <= 0 or (self.proc.poll() is not None and not any(t.is_alive() for t in self._threads)):
-                    raise TimeoutError(f"{self.role}: no matching event within {timeout:g} s "
-                                       f"(exit {self.proc.poll()}); stderr:\n" + "\n".join(self.stderr_tail))
+                tail = "; stderr:\n" + "\n".join(self.stderr_tail)
+                if self.proc.poll() is not None and not any(t.is_alive() for t in self._threads):
+                    raise TimeoutError(f"{self.role}: exited with status {self.proc.returncode} before a matching "
+                                       f"event" + tail)
+                if left <= 0:
+                    raise TimeoutError(f"{self.role}: no matching event within {timeout:g} s (still running)" + tail)
                 self._cond.wait(min(left, 0.1))
 
     def latest_status(self) -> dict | None:
