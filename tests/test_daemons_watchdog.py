@@ -1,5 +1,10 @@
-"""Follower and master as processes on loopback: SIGKILL the master → the follower is safe within the timeout
-plus one control cycle; a restarted master resumes control."""
+"""Follower and master as processes on loopback: SIGKILL the master → the follower goes safe on the first tick
+past the timeout (``stale``), or at once when the master's liveliness token goes (``master_gone``); a
+restarted master resumes control.
+
+Both bounds are checked on the follower's own tick times (its mode event carries the trip tick, the tick
+before it and the time of the newest command), not on how late a loaded machine woke the loop: the exact
+tick arithmetic is the logic under test; the wake-up lateness is the machine's."""
 from __future__ import annotations
 
 import socket
@@ -10,11 +15,9 @@ import pytest
 from teleimpedance.runtime.daemons.process import DaemonProcess
 
 MS = 1_000_000
-CYCLE = 1 * MS  # 1 kHz loop
-# The loop is on a shared 2-CPU CI machine: the tick that notices the timeout may itself wake late. We allow
-# one more cycle for that wake-up lateness (the exact tick arithmetic is tested on a virtual clock in
-# tests/test_transport_watchdog.py).
-WAKE_SLACK = 1 * MS
+# The master-gone variant: a timeout long enough that the liveliness token's disappearance (a killed process's
+# TCP link closes at once) wins the race on any machine; the stale variant keeps the default 20 ms.
+GONE_TIMEOUT_MS = 3000.0
 
 
 def free_port() -> int:
@@ -26,6 +29,7 @@ def free_port() -> int:
 def write_rig(tmp_path, *, master_gone: bool) -> str:
     fport, mport = free_port(), free_port()
     path = tmp_path / "rig.toml"
+    timeout = f"command_timeout_ms = {GONE_TIMEOUT_MS}" if master_gone else ""
     path.write_text(textwrap.dedent(f"""
         [rig]
         name = "wd{fport}"
@@ -34,6 +38,7 @@ def write_rig(tmp_path, *, master_gone: bool) -> str:
         [follower]
         listen = ["tcp/127.0.0.1:{fport}"]
         safe_on_master_gone = {"true" if master_gone else "false"}
+        {timeout}
         [master]
         listen = ["tcp/127.0.0.1:{mport}"]
         connect = ["tcp/127.0.0.1:{fport}"]
@@ -51,6 +56,10 @@ def is_mode(mode, reason=None):
     return lambda e: e.get("event") == "mode" and e["mode"] == mode and (reason is None or e["reason"] == reason)
 
 
+def master_left(e) -> bool:
+    return e.get("event") == "presence" and e["role"] == "master" and not e["present"]
+
+
 @pytest.mark.parametrize("master_gone", [False, True], ids=["timeout", "liveliness"])
 def test_sigkill_master_makes_follower_safe_and_restart_resumes(tmp_path, master_gone):
     rig = write_rig(tmp_path, master_gone=master_gone)
@@ -62,17 +71,25 @@ def test_sigkill_master_makes_follower_safe_and_restart_resumes(tmp_path, master
             n = len(follower.events)
             master.kill()
             safe = follower.wait_for(is_mode("safe"), timeout=10, start=n)
+            gone = follower.wait_for(master_left, timeout=10, start=n)  # reported either way
         finally:
             master.kill()
-        timeout = safe["timeout_ns"]
-        assert timeout == 20 * MS  # 4 periods of the 200 Hz command stream
-        delay = safe["t_ns"] - safe["last_command_ns"]
-        assert delay <= timeout + CYCLE + WAKE_SLACK, (delay, safe)
+        timeout, last = safe["timeout_ns"], safe["last_command_ns"]
         if master_gone:
-            assert safe["reason"] in ("master_gone", "stale")
+            assert timeout == GONE_TIMEOUT_MS * MS
+            # the token's disappearance made it safe, in the tick that took it (the presence event comes first)
+            assert safe["reason"] == "master_gone"
+            assert gone["t_ns"] == safe["t_ns"] and follower.events.index(gone) < follower.events.index(safe)
+            assert safe["t_ns"] - last <= timeout
         else:
+            assert timeout == 20 * MS  # 4 periods of the 200 Hz command stream
             assert safe["reason"] == "stale"
-            assert delay > timeout
+            # the first tick past the timeout: the tick before it was within it
+            assert safe["previous_tick_ns"] - last <= timeout < safe["t_ns"] - last, safe
+            # the token went too and is reported, but does not make the follower safe here (nor change its reason)
+            status = follower.wait_for(lambda e: e.get("event") == "status" and not e["master_present"],
+                                       timeout=10, start=n)
+            assert status["mode"] == "safe" and status["reason"] == "stale"
 
         # A new master process (new source id, seq from 1) takes over once the old one timed out.
         n = len(follower.events)
@@ -86,4 +103,5 @@ def test_sigkill_master_makes_follower_safe_and_restart_resumes(tmp_path, master
     assert follower.proc.returncode == 0
     summary = follower.summary
     assert summary is not None and summary["mode"] == "safe" and summary["reason"] == "stopping"
-    assert summary["watchdog"]["trips"] >= 1
+    # two trips: the kill, then master2 leaving or the follower's own stop (whichever came first while active)
+    assert summary["watchdog"]["trips"] == 2

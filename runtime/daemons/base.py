@@ -315,6 +315,7 @@ class FollowerBase(DaemonBase):
         self.cmd_seq = self.cmd_source_ns = self.cmd_recv_ns = self.cmd_applied_ns = 0
         self._pending_applied = False
         self.cmd_age = Recent(512)
+        self._prev_tick_ns = 0  # the link task's previous tick: the watchdog's previous check
 
     def _state_task(self, base_hz: float):
         return FunctionTask("state", self.state_step), every(base_hz, self.tc.state_rate_hz, "transport.state_rate_hz")
@@ -338,6 +339,7 @@ class FollowerBase(DaemonBase):
         mode = wd.update(now) if self.mode != wire.FollowerMode.ERROR else wire.FollowerMode.ERROR
         if mode != self.mode:
             self._set_mode(mode, now)
+        self._prev_tick_ns = now
 
     @abstractmethod
     def _take_command(self, msg) -> None:
@@ -359,7 +361,8 @@ class FollowerBase(DaemonBase):
         name, reason = wire.FollowerMode(mode).name.lower(), self._reason()
         self.note("mode", f"mode {name}" + (f" ({reason})" if mode != wire.FollowerMode.ACTIVE else ""),
                   mode=name, reason=reason, t_ns=now, last_command_ns=self.wd.last_command_ns,
-                  timeout_ns=self.wd.timeout_ns, command_source=self.wd.seq.source)
+                  previous_tick_ns=self._prev_tick_ns, timeout_ns=self.wd.timeout_ns,
+                  command_source=self.wd.seq.source)
 
     @abstractmethod
     def _enter_safe(self, now: int) -> bool:
