@@ -51,3 +51,4 @@ def test_bad_bench_arguments_are_bad_usage_exit_2_with_one_line():
     from teleimpedance.runtime.cli import main
 
     assert main(["bench", "scheduler", "--hz", "-5"]) == 2
+    assert main(["demo", "--duration", "-1"]) == 2

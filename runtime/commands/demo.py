@@ -40,7 +40,8 @@ def _run(args) -> int:
     from ..demo.supervisor import run_demo
 
     if args.duration <= 0:
-        raise SystemExit("teleimpedance demo: --duration must be > 0 seconds")
+        print("teleimpedance demo: --duration must be > 0 seconds", file=sys.stderr)
+        return 2  # bad usage
     run_dir = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}")
     summary = run_demo(args.rig, run_dir, args.duration, headless=args.headless)
     if args.json:
