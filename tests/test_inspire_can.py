@@ -184,3 +184,40 @@ def test_can_bus_that_goes_down_is_reopened(can_rig):
     n0 = hand.states_completed
     run(r, 0.1)
     assert hand.states_completed - n0 >= 10 and hand.state == "active"
+
+
+def test_can_reply_shortly_after_its_deadline_is_taken_as_late_without_a_resend(can_rig):
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    r.faults.slow, r.faults.slow_s = 1, 0.013  # 3 ms past the 10 ms reply timeout, inside the 5 ms late window
+    run(r, 0.1)
+    assert r.faults.applied == {"slow": 1}
+    assert hand.faults["late_reply"] == 1
+    assert hand.faults["timeout"] == 0 and hand.faults["retry"] == 0 and hand.faults["unexpected_reply"] == 0
+
+
+def test_can_corrupt_fault_waits_for_a_reply_with_data():
+    """A write's ACK has no data byte to lose: the fault is not used up on it but on the next read reply."""
+    channel = f"inspire-test-{next(_channels)}"
+    faults = Faults(corrupt=1)
+    endpoint = CanEndpoint(InspireFirmware(), can.Bus(interface="virtual", channel=channel), faults=faults)
+    client = can.Bus(interface="virtual", channel=channel)
+    try:
+        def ask(arbitration_id: int, data: bytes):
+            client.send(can.Message(arbitration_id=arbitration_id, is_extended_id=True, data=data))
+            endpoint.poll(0)
+            return client.recv(timeout=1.0)
+
+        write_speed0 = (1 << 26) | (1522 << 14) | 1  # write SPEED_SET(0), hand id 1
+        ack = ask(write_speed0, b"\xe8\x03")
+        assert ack.arbitration_id == write_speed0 and bytes(ack.data) == b""  # success: DLC 0, intact
+        assert faults.corrupt == 1 and "corrupt" not in faults.applied
+        read_angle0 = 0x01828001  # read ANGLE_ACT(0), devices.md §2.6
+        reply = ask(read_angle0, b"\x02")
+        assert bytes(reply.data) == b"\xe8"  # 1000 = E8 03, with its last byte lost
+        assert faults.corrupt == 0 and faults.applied == {"corrupt": 1}
+    finally:
+        endpoint.close()
+        client.shutdown()

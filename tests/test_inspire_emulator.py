@@ -2,6 +2,8 @@
 0xFFFF rule, bad checksums ignored, paced replies and fault injection, the HAL-hand backend."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -190,3 +192,51 @@ def test_hal_hand_backend_maps_counts_onto_the_hands_range():
     assert fw.get(R.ANGLE_ACT)[:3] == (500, 1000, 0)  # MemoryHand follows its command at once
     assert fw.get(R.FORCE_ACT) == (204,) * 6
     assert len(hand.sent) == 1  # unchanged commands are not re-sent every step
+
+
+# ------------------------------------------------------------------------------------- bounded catch-up
+class SlowBackend(KinematicBackend):
+    """A kinematic hand whose steps cost ``step_s`` of wall time and are not exact in one coarse step (as the
+    MuJoCo sim hand on a loaded machine)."""
+
+    settles = False
+    exact_coarse_steps = False
+
+    def __init__(self, step_s: float = 0.0) -> None:
+        super().__init__()
+        self.step_s = step_s
+        self.steps = 0
+
+    def step(self, dt, targets, rates, force_limits_g):
+        self.steps += 1
+        if self.step_s:
+            time.sleep(self.step_s)
+        super().step(dt, targets, rates, force_limits_g)
+
+
+def test_a_long_gap_runs_at_most_max_catchup_steps_and_counts_the_rest():
+    backend = SlowBackend()
+    fw = InspireFirmware(backend, max_catchup_s=10.0)  # the step count alone bounds it here
+    fw.advance_to(0)
+    assert fw.advance_to(2000 * MS) == 10  # 2 s behind: 10 steps now, 1990 skipped and counted
+    assert backend.steps == 10 and fw.dropped_steps == 1990 and fw.truncated_catchups == 1
+    assert fw.advance_to(2005 * MS) == 5 and fw.dropped_steps == 1990  # back in step with wall time
+
+
+def test_catch_up_stops_after_its_wall_time_budget():
+    backend = SlowBackend(step_s=0.003)
+    fw = InspireFirmware(backend, max_catchup_s=0.004)
+    fw.advance_to(0)
+    t = time.perf_counter()
+    run = fw.advance_to(500 * MS)
+    assert run in (1, 2)  # 3 ms steps: the 4 ms budget is gone after the second (the first, if preempted)
+    assert time.perf_counter() - t < 0.2 and fw.dropped_steps == 500 - run
+
+
+def test_kinematic_backend_covers_a_long_gap_exactly_in_one_coarse_step():
+    fw = InspireFirmware(max_catchup_steps=3)
+    fw.advance_to(0)
+    fw.write(R.SPEED_SET.address, angle_set([500] * 6))  # 625 counts/s
+    fw.write(R.ANGLE_SET.address, angle_set([0] * 6))
+    fw.advance_to(400 * MS)
+    assert fw.get(R.ANGLE_ACT) == (750,) * 6 and fw.dropped_steps == 0

@@ -11,7 +11,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from pydantic import ValidationError
 
 from teleimpedance.drivers.inspire import InspireSerialHand
 from teleimpedance.drivers.inspire import registers as R
@@ -107,9 +106,10 @@ def test_registry_builds_the_serial_driver_from_settings():
     assert isinstance(hand, InspireSerialHand) and hand.state == "unconfigured"
     assert (hand.port, hand.hand_id, hand.baudrate) == ("/dev/ttyUSB7", 3, 57600)
     assert hand.capabilities == {"position", "force_limited_position"}  # no torque in the public protocol
-    with pytest.raises(ValidationError):
+    # pydantic's ValidationError, or the registry's InvalidSettings: both are ValueErrors naming the setting
+    with pytest.raises(ValueError, match="hand_id"):
         create("hand", "inspire-serial", port="/dev/ttyUSB7", hand_id=255)
-    with pytest.raises(ValidationError):
+    with pytest.raises(ValueError, match="baudrate"):
         create("hand", "inspire-serial", port="/dev/ttyUSB7", baudrate=9600)
 
 
@@ -229,6 +229,8 @@ def test_corrupted_reply_is_retried_and_counted():
     assert r.faults.applied == {"corrupt": 1}
     assert hand.faults["corrupted_reply"] == 1 and hand.faults["retry"] == 1
     assert hand.faults["timeout"] == 0 and hand.state == "active"
+    # The damaged reply's bytes are counted once, as the corrupted reply, not as line noise too.
+    assert hand.faults["garbage"] == 0 and hand.discarded_bytes == 8 + 78  # the block read's reply
     assert hand.states_completed - n0 >= 10
     # The retried request went out twice in a row.
     reads = r.line.written
@@ -246,7 +248,7 @@ def test_repeated_timeouts_put_the_hand_in_error_and_run_the_safe_action():
         run(r, 2.0)
     elapsed = (r.clock.now_ns() - t0) / 1e9
     assert hand.state == "error" and hand.faults["timeout"] == 6
-    assert 0.1 < elapsed < 0.3  # 6 attempts x (2.5..5 ms wire + 20 ms)
+    assert 0.15 < elapsed < 0.3  # 6 attempts x (wire 8.25 ms + 20 ms timeout + 10 ms late window)
     # The safe action ("open" at the 1 N force floor) reached the hand without waiting for an ACK.
     assert r.fw.get(R.ANGLE_SET) == (1000,) * 6 and r.fw.get(R.FORCE_SET) == (102,) * 6
     r.faults.drop = 0
@@ -300,13 +302,53 @@ def test_reply_for_another_hand_id_is_ignored():
     assert hand.states_completed - n0 >= 8  # 12 per 0.1 s, less the 3 extra replies' wire time
 
 
-def test_slow_reply_is_accepted_late_and_its_retry_is_ignored():
+def test_reply_shortly_after_its_deadline_is_taken_as_late_without_a_retry():
     r = rig()
     hand = active(r)
-    r.faults.slow, r.faults.slow_s = 1, 0.03  # beyond the 20 ms reply timeout
+    r.faults.slow, r.faults.slow_s = 1, 0.025  # 5 ms past the 20 ms reply timeout, inside the 10 ms late window
+    run(r, 0.2)
+    assert r.faults.applied == {"slow": 1}
+    assert hand.faults["late_reply"] == 1
+    assert hand.faults["timeout"] == 0 and hand.faults["retry"] == 0 and hand.faults["unexpected_reply"] == 0
+
+
+def test_late_reply_arriving_during_the_retry_is_discarded_not_taken_as_the_retrys():
+    """35 ms slow: past the deadline and the late window (30 ms), so the read is resent; the slow reply then
+    arrives 3 ms before the retry's own reply could have (8.25 ms of wire time for the block read). It must be
+    discarded, not published as the retry's answer (it was sampled an attempt earlier)."""
+    r = rig()
+    hand = active(r)
+    r.faults.slow, r.faults.slow_s = 1, 0.035
+    n = len(r.line.written)
     run(r, 0.2)
     assert hand.faults["timeout"] == 1 and hand.faults["retry"] == 1
-    assert hand.faults["unexpected_reply"] <= 1 and hand.state == "active"
+    assert hand.faults["stale_reply"] == 1
+    assert hand.faults["unexpected_reply"] == 0  # the retry's own reply was the one taken
+    assert hand.faults["late_reply"] == 0 and hand.state == "active"
+    sent = r.line.written[n:]
+    assert any(a == b and a[4] == 0x11 for a, b in zip(sent, sent[1:]))  # the read really went out twice
+
+
+def test_a_silent_attempt_does_not_make_the_retrys_reply_stale():
+    """A dropped reply owes nothing: the retry's own reply (on time) is taken, nothing counted as stale."""
+    r = rig()
+    hand = active(r)
+    r.faults.drop = 1
+    run(r, 0.2)
+    assert hand.faults["timeout"] == 1 and hand.faults["retry"] == 1
+    assert hand.faults["stale_reply"] == 0 and hand.faults["unexpected_reply"] == 0 and hand.state == "active"
+
+
+def test_line_noise_before_a_valid_reply_is_counted_with_its_bytes():
+    r = rig()
+    hand = active(r)
+    n0 = hand.states_completed
+    r.faults.garbage = 5  # 6 bytes (00 90 EB 01 FF 55: a header-bearing run) before each of 5 replies
+    run(r, 0.2)
+    assert r.faults.applied == {"garbage": 5}
+    assert hand.faults["garbage"] == 5 and hand.discarded_bytes == 30
+    assert hand.faults["corrupted_reply"] == 0 and hand.faults["retry"] == 0  # the valid replies were taken
+    assert hand.states_completed - n0 >= 15
 
 
 def test_hand_error_bits_are_counted_once_and_cleared_on_request():
@@ -387,3 +429,32 @@ def test_mujoco_sim_hand_behind_the_emulator_stops_at_force_set():
     np.testing.assert_allclose(s.forces[:4], 1.0, atol=0.05)
     assert s.status[:5] == ("force_reached",) * 5
     assert (s.positions[:4] < hand.limits.upper[:4] - 0.1).all()  # stopped by the object, not the joint limit
+
+
+def test_over_a_pty_a_physics_slower_than_real_time_does_not_starve_the_port():
+    """Each physics step takes 1.2 ms of wall time per 1 ms simulated (MuJoCo on a loaded machine): the emulator
+    bounds its catch-up per pass and serves the port between passes, so the driver sees no timeout."""
+    from tests.test_inspire_emulator import SlowBackend
+
+    emu = InspireEmulator(backend=SlowBackend(step_s=0.0012))
+    try:
+        path = emu.serve_pty()
+        emu.start()
+        hand = InspireSerialHand(path)
+        hand.configure()
+        hand.activate()
+        n0 = hand.states_completed
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            hand.read()
+            time.sleep(0.001)
+        states = hand.states_completed - n0
+        hand.finalize()
+        with emu.lock:
+            dropped = emu.firmware.dropped_steps
+    finally:
+        emu.close()
+    assert emu.error is None
+    assert hand.faults["timeout"] == 0 and hand.state == "finalized"
+    assert states > 40  # ~110/s unloaded; generous for a loaded machine
+    assert dropped > 0  # the physics could not keep up, and that was counted

@@ -40,18 +40,26 @@ class _FrameJob:
     offset: int  # byte offset inside the transaction's block
     data: bytes  # write payload, or the one-byte read count
     count: int  # bytes expected back (reads)
-    deadline: int = 0
+    deadline: int = 0  # after it, a reply is late (still taken, counted)
+    give_up: int = 0  # after it, the frame is resent
     attempts: int = 0
 
 
 class CanEngine:
-    """Per-DOF request/reply frames for one transaction at a time, several frames in flight."""
+    """Per-DOF request/reply frames for one transaction at a time, several frames in flight.
+
+    A frame's reply is due within ``reply_timeout``; one arriving up to ``reply_timeout / 2`` later is still
+    taken as its own (counted ``late_reply``): the frame has not been resent, so nothing else can answer under
+    that id. Only then is the frame resent. Request and reply share the identifier, so a reply later still
+    cannot be told from the resent frame's (a limit of the protocol: docs/inspire.md).
+    """
 
     def __init__(self, bus_factory, hand_id: int, reply_timeout_s: float, max_attempts: int, window: int,
                  listener: Listener) -> None:
         self.bus_factory = bus_factory
         self.hand_id = hand_id
         self.reply_timeout_ns = int(reply_timeout_s * 1e9)
+        self.late_window_ns = self.reply_timeout_ns // 2
         self.max_attempts = max_attempts
         self.window = window
         self.listener = listener
@@ -122,6 +130,7 @@ class CanEngine:
 
         job.attempts += 1
         job.deadline = now_ns + self.reply_timeout_ns
+        job.give_up = job.deadline + self.late_window_ns
         self.current.attempts = max(self.current.attempts, job.attempts)
         try:
             self.bus.send(can.Message(arbitration_id=job.can_id, is_extended_id=True, data=job.data), timeout=0)
@@ -145,7 +154,7 @@ class CanEngine:
             raise LinkDown(str(exc)) from exc
         if self.current is None:
             return
-        for job in [j for j in self._inflight.values() if now_ns >= j.deadline]:
+        for job in [j for j in self._inflight.values() if now_ns >= j.give_up]:
             self._retry(job, now_ns, "timeout")
             if self.current is None:
                 return
@@ -171,6 +180,9 @@ class CanEngine:
             self.listener.count("unexpected_reply", f"ignored frame 0x{msg.arbitration_id:08X} matching no request")
             return
         data = bytes(msg.data)
+        if now_ns >= job.deadline:
+            self.listener.count("late_reply", f"took frame 0x{msg.arbitration_id:08X} "
+                                              f"{(now_ns - job.deadline) / 1e6:.1f} ms after its deadline")
         if self.current.kind == "read":
             if len(data) != job.count:
                 self._retry(job, now_ns, "corrupted_reply")

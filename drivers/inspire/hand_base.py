@@ -12,6 +12,8 @@ out the transaction in flight, and starts the next one. Transactions run in *cyc
 cycle on the wire, always with the newest target.
 
 Faults (counted in :attr:`faults` by reason):
+- a reply shortly past its deadline, before anything was resent, is still taken (``late_reply``); a reply
+  that can only belong to an earlier attempt is discarded (``stale_reply``, serial);
 - a corrupted reply (``corrupted_reply``) or a timeout (``timeout``) is retried (``retry``) up to
   ``max_attempts``; ``max_consecutive_failures`` failed attempts in a row with no good reply in between make
   the hand *fatal*: the next ``read()``/``write()`` puts the device in its error state (safe action runs) and

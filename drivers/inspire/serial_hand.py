@@ -98,7 +98,24 @@ class PySerialTransport:
 
 
 class SerialEngine:
-    """One transaction at a time over a byte transport; see the module docstring."""
+    """One transaction at a time over a byte transport; see the module docstring.
+
+    Reply timing, per attempt (``wire`` = request + reply bytes at the baud rate):
+
+    - ``sent + wire``: the earliest moment the attempt's reply can have crossed the wire;
+    - ``sent + wire + reply_timeout``: the deadline. A reply arriving later, but within ``late_window``
+      (``reply_timeout / 2``) after it, is still this attempt's (nothing else is in flight): it is taken and
+      counted as ``late_reply``. After that the attempt has timed out and is resent.
+    - After an attempt that got no reply at all, its reply may still come during the next attempt, and a
+      serial reply says nothing about which request it answers. The line is paced, so a matching reply that
+      has arrived before ``sent + wire`` of the new attempt cannot be the new attempt's: it is discarded and
+      counted as ``stale_reply`` (at most one per silent attempt). A reply even later than that is
+      indistinguishable from the new one (a documented limit: docs/inspire.md).
+
+    Every run of bytes the parser discards is counted exactly once, with its byte count in the message and in
+    :attr:`discarded_bytes`: as ``garbage`` (line noise, including a header-bearing invalid run followed by a
+    valid reply), or as the ``corrupted_reply`` that makes the attempt retry.
+    """
 
     def __init__(self, transport, hand_id: int, baudrate: int, reply_timeout_s: float, max_attempts: int,
                  listener: Listener) -> None:
@@ -106,6 +123,7 @@ class SerialEngine:
         self.hand_id = hand_id
         self.byte_ns = BITS_PER_BYTE * 1_000_000_000 // baudrate
         self.reply_timeout_ns = int(reply_timeout_s * 1e9)
+        self.late_window_ns = self.reply_timeout_ns // 2
         self.max_attempts = max_attempts
         self.listener = listener
         self.parser = StreamParser(reply=True)
@@ -113,14 +131,23 @@ class SerialEngine:
         self._out = bytearray()
         self._request = b""
         self._sent_at = 0
+        self._earliest = 0
         self._deadline = 0
-        self._corrupt = False
+        self._give_up = 0
+        #: Invalid header-bearing runs seen during this attempt, not yet counted: (bytes, description).
+        self._held: list[tuple[int, str]] = []
+        self._replies_seen = 0  # matching replies seen during this attempt (taken or discarded)
+        self._owed = 0  # earlier attempts that got no reply: their replies may still arrive
+        #: Bytes the parser discarded (line noise, damaged and stale frames) since construction.
+        self.discarded_bytes = 0
 
     def open(self) -> None:
         self.transport.open()
         self.parser.reset()
         self.current = None
         self._out.clear()
+        self._held.clear()
+        self._owed = 0
 
     def close(self) -> None:
         self.current = None
@@ -147,7 +174,7 @@ class SerialEngine:
 
     def _transmit(self, now_ns: int) -> None:
         self.current.attempts += 1
-        self._corrupt = False
+        self._replies_seen = 0
         self._out[:] = self._request
         self._write_some(now_ns)
 
@@ -155,8 +182,11 @@ class SerialEngine:
         n = self.transport.write(bytes(self._out))
         del self._out[:n]
         if not self._out:
+            wire = wire_bytes(self.current) * self.byte_ns
             self._sent_at = now_ns
-            self._deadline = now_ns + wire_bytes(self.current) * self.byte_ns + self.reply_timeout_ns
+            self._earliest = now_ns + wire
+            self._deadline = self._earliest + self.reply_timeout_ns
+            self._give_up = self._deadline + self.late_window_ns
 
     def poll(self, now_ns: int) -> None:
         if self._out:
@@ -171,17 +201,28 @@ class SerialEngine:
         txn = self.current
         if txn is None or self._out:
             return
-        if self._corrupt and not data and now_ns >= self._sent_at + wire_bytes(txn) * self.byte_ns:
+        if self._held and not data and now_ns >= self._earliest:
             self._retry(now_ns, "corrupted_reply")  # the line has gone quiet after a corrupted reply
-        elif now_ns >= self._deadline:
+        elif now_ns >= self._give_up:
             self._retry(now_ns, "timeout")
+
+    def _discarded(self, reason: str, nbytes: int, what: str) -> None:
+        self.discarded_bytes += nbytes
+        self.listener.count(reason, f"discarded {nbytes} byte(s): {what}")
+
+    def _count_held(self) -> None:
+        """The invalid runs of this attempt were not our reply after all: line noise."""
+        for nbytes, what in self._held:
+            self._discarded("garbage", nbytes, what)
+        self._held.clear()
 
     def _on_error(self, err: ProtocolError) -> None:
         if isinstance(err, (ChecksumError, FrameError)) and self.current is not None:
-            self._corrupt = True  # a header-bearing frame that is not valid: most likely our reply, damaged
+            # A header-bearing run that is not valid: most likely our reply, damaged. Counted once we know.
+            self._held.append((err.skipped, str(err)))
             return
         reason = "garbage" if isinstance(err, GarbageError) else "corrupted_reply"
-        self.listener.count(reason, str(err))
+        self._discarded(reason, err.skipped, str(err))
 
     def _on_frame(self, frame: Frame, now_ns: int) -> None:
         if frame.hand_id != self.hand_id:
@@ -192,8 +233,18 @@ class SerialEngine:
             self.listener.count("unexpected_reply", f"ignored a {frame.kind} at {frame.address} "
                                                     f"({len(frame.data)} bytes) that matches no request")
             return
+        self._replies_seen += 1
+        if self._owed and (self._out or now_ns < self._earliest):
+            self._owed -= 1
+            self._discarded("stale_reply", len(frame), f"a {frame.kind} at {frame.address} that arrived before "
+                                                       "the request in flight could have been answered")
+            return
         self.current = None
-        self._corrupt = False
+        self._owed = 0
+        self._count_held()
+        if now_ns >= self._deadline:
+            self.listener.count("late_reply", f"took a {frame.kind} at {frame.address} "
+                                              f"{(now_ns - self._earliest) / 1e6:.1f} ms after its wire time")
         if txn.kind == "read":
             self.listener.transaction_done(txn, frame.data, True, now_ns)
         else:
@@ -201,12 +252,22 @@ class SerialEngine:
 
     def _retry(self, now_ns: int, reason: str) -> None:
         txn = self.current
+        if reason == "corrupted_reply":
+            nbytes = sum(n for n, _ in self._held)
+            self.discarded_bytes += nbytes
+            self._held.clear()
+            reason_detail = f"{reason} ({nbytes} bytes discarded)"
+        else:
+            self._count_held()
+            reason_detail = reason
+            if not self._replies_seen:
+                self._owed += 1
         self.listener.attempt_failed(txn, reason, now_ns)
         if txn.attempts >= self.max_attempts:
             self.current = None
             self.listener.transaction_failed(txn, reason, now_ns)
             return
-        self.listener.count("retry", f"resending {txn.kind} at {txn.address} after {reason}")
+        self.listener.count("retry", f"resending {txn.kind} at {txn.address} after {reason_detail}")
         self._transmit(now_ns)
 
 
@@ -266,6 +327,11 @@ class InspireSerialHand(InspireHand):
     def _make_engine(self) -> SerialEngine:
         transport = self._transport if self._transport is not None else PySerialTransport(self.port, self.baudrate)
         return SerialEngine(transport, self.hand_id, self.baudrate, self.reply_timeout_s, self.max_attempts, self)
+
+    @property
+    def discarded_bytes(self) -> int:
+        """Bytes the parser discarded since configure() (noise, damaged and stale frames; see ``faults``)."""
+        return self._engine.discarded_bytes if self._engine is not None else 0
 
     @property
     def feedback_layout(self) -> str:

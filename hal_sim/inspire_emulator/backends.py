@@ -64,6 +64,8 @@ class KinematicBackend:
     status_names = None
     #: The state changes only while a DOF moves: the firmware may skip steps once everything has settled.
     settles = True
+    #: ``step(dt)`` is exact for any ``dt`` (constant targets): the firmware may cover a long gap in one step.
+    exact_coarse_steps = True
 
     def __init__(self, obj: VirtualObject | None = None) -> None:
         self.angles = np.full(6, float(ANGLE_OPEN))

@@ -8,7 +8,8 @@ What must hold:
 - System registers are served at their CAN addresses (HAND_ID 250, CAN baud 4008, CLEAR_ERROR 4016, SAVE
   4020); motion registers (>= 1472) at their serial addresses.
 - Faults: drop, slow (reply delayed), foreign (the same reply also sent under another hand id) and corrupt
-  (the reply loses its last data byte, so its length is wrong).
+  (the reply loses its last data byte, so its length is wrong; a reply without data, a write's ACK, is left
+  alone and the fault goes to the next reply that has data).
 """
 from __future__ import annotations
 
@@ -96,7 +97,7 @@ class CanEndpoint:
         if faults.take("foreign"):
             self.bus.send(can.Message(arbitration_id=encode_id(flag, address, faults.foreign_id),
                                       is_extended_id=True, data=payload))
-        if faults.take("corrupt") and payload:
+        if payload and faults.take("corrupt"):  # a write's empty ACK has nothing to damage: the fault waits
             reply = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=True, data=payload[:-1])
         if faults.take("slow"):
             self._delayed.append((now_ns + int(faults.slow_s * 1e9), reply))

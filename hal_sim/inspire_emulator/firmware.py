@@ -16,6 +16,8 @@ bank, with serial byte addresses. What must hold (devices.md §2.4, §2.7):
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from teleimpedance.drivers.inspire import registers as R
@@ -37,7 +39,8 @@ class InspireFirmware:
 
     def __init__(self, backend: Physics | None = None, *, hand_id: int = 1, force_offsets_g=None,
                  temperature_c: float = 32.0, voltage_raw: int = 560, physics_dt_s: float = 0.001,
-                 position_tolerance: int = 10, answer_undocumented: bool = True) -> None:
+                 position_tolerance: int = 10, answer_undocumented: bool = True, max_catchup_steps: int = 10,
+                 max_catchup_s: float = 0.004) -> None:
         self.backend = backend if backend is not None else KinematicBackend()
         self.hand_id = int(hand_id)
         self.force_offsets_g = np.zeros(6) if force_offsets_g is None else np.asarray(force_offsets_g, float)
@@ -45,6 +48,12 @@ class InspireFirmware:
         self.voltage_raw = int(voltage_raw)
         self.dt_ns = int(round(physics_dt_s * 1e9))
         self.position_tolerance = int(position_tolerance)
+        #: Bounds of one :meth:`advance_to` call (see there).
+        self.max_catchup_steps = int(max_catchup_steps)
+        self.max_catchup_s = float(max_catchup_s)
+        #: Physics steps skipped because the physics could not keep up with wall time (MuJoCo on a loaded PC).
+        self.dropped_steps = 0
+        self.truncated_catchups = 0
         #: Whether reads touching bytes outside every documented register are answered (with zeros) or
         #: ignored: the real firmware's behaviour is unknown, so both can be emulated.
         self.answer_undocumented = bool(answer_undocumented)
@@ -163,17 +172,38 @@ class InspireFirmware:
         self._refresh()
 
     # -------------------------------------------------------------------------------------- physics
-    def advance_to(self, now_ns: int, max_steps: int = 2000) -> int:
-        """Run physics steps up to ``now_ns``; a longer gap than ``max_steps`` steps is skipped, not replayed."""
+    def advance_to(self, now_ns: int) -> int:
+        """Catch the physics up with ``now_ns``, but never for long: returns the fine steps run.
+
+        At most :attr:`max_catchup_steps` steps of ``physics_dt_s`` run per call, and no more once
+        :attr:`max_catchup_s` of wall time has gone (at least one always runs), so a caller holding the lock
+        (the emulator thread, the serial face) serves its port again within a few ms even when the physics is
+        slower than real time. The rest of the gap is not replayed: a backend whose ``step`` is exact for any
+        ``dt`` (``exact_coarse_steps``, the kinematic one) covers it with one coarse step; any other backend
+        (the MuJoCo sim hand) skips it, counted in :attr:`dropped_steps` (and :attr:`truncated_catchups`).
+        Firmware time always ends at ``now_ns``.
+        """
         if self._time_ns is None:
             self._time_ns = now_ns
             return 0
         n = (now_ns - self._time_ns) // self.dt_ns
         if n <= 0:
             return 0
-        run = min(n, max_steps)
-        for _ in range(run):
-            self.step(self.dt_ns * 1e-9)
+        dt = self.dt_ns * 1e-9
+        budget_end = time.perf_counter() + self.max_catchup_s
+        run = 0
+        while run < min(n, self.max_catchup_steps):
+            self.step(dt)
+            run += 1
+            if time.perf_counter() >= budget_end:
+                break
+        left = n - run
+        if left:
+            if getattr(self.backend, "exact_coarse_steps", False):
+                self.step(left * dt)
+            else:
+                self.dropped_steps += left
+                self.truncated_catchups += 1
         self._time_ns += n * self.dt_ns
         return run
 

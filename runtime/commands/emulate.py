@@ -78,8 +78,11 @@ def _run(args) -> int:
             emu.run(args.duration)
         except KeyboardInterrupt:
             pass
+        fw = emu.firmware
         print(f"served {emu.serial.requests} serial requests"
-              + (f", {emu.can.requests} CAN requests" if emu.can is not None else ""))
+              + (f", {emu.can.requests} CAN requests" if emu.can is not None else "")
+              + f"; physics steps dropped to keep up with wall time: {fw.dropped_steps} "
+                f"(in {fw.truncated_catchups} catch-ups)")
         return 0
     finally:
         emu.close()
