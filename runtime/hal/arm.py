@@ -63,7 +63,7 @@ class Arm(Device):
         self.workspace = (np.asarray(workspace[0], float), np.asarray(workspace[1], float))
         self.max_stiffness = np.asarray(max_stiffness, float).reshape(6)
         self.safe_stiffness = np.asarray(safe_stiffness, float).reshape(6)
-        self._hold: tuple[np.ndarray, np.ndarray] | None = None  # last finite (position, rotation), own copies
+        self._hold: tuple[list[float], list[float]] | None = None  # last finite (position, rotation row-major)
         self.last_command: ArmCommand | None = None
 
     def read(self) -> ArmState:
@@ -78,15 +78,18 @@ class Arm(Device):
     def _keep_pose(self, state: ArmState) -> bool:
         """Remember ``state``'s pose as the hold target if it is finite; False if it is not."""
         try:
-            pos = arrays.owned(state.position, "position")
-            rot = arrays.owned(state.rotation, "rotation")
-            if pos.shape != (3,) or rot.shape != (3, 3):
-                raise arrays.BadValue(f"pose must be position (3,) and rotation (3, 3), got {pos.shape}, {rot.shape}")
-        except arrays.BadValue as exc:
-            self._malformed_reading(exc)
-        if not all(map(math.isfinite, pos.tolist() + rot.ravel().tolist())):  # cheaper than np.isfinite twice
+            pos = np.asarray(state.position, dtype=np.float64)
+            rot = np.asarray(state.rotation, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            self._malformed_reading(arrays.BadValue(f"pose must be numbers ({exc})"))
+        if pos.shape != (3,) or rot.shape != (3, 3):
+            self._malformed_reading(arrays.BadValue(
+                f"pose must be position (3,) and rotation (3, 3), got {pos.shape}, {rot.shape}"))
+        # Python floats: an own copy nobody can change, and the finiteness check in one pass.
+        position, rotation = pos.tolist(), rot.ravel().tolist()
+        if not (all(map(math.isfinite, position)) and all(map(math.isfinite, rotation))):
             return False
-        self._hold = (pos, rot)
+        self._hold = (position, rotation)
         return True
 
     def write(self, cmd: ArmCommand) -> ArmCommand:
@@ -115,7 +118,7 @@ class Arm(Device):
             raise DeviceFault(f"{self._name()}: no finite pose to hold; the arm's state is NaN: fix the model or "
                               "the controller, then configure() again")
         position, rotation = self._hold
-        return ArmCommand(position.copy(), rotation.copy(), self.safe_stiffness.copy(), None)
+        return ArmCommand(np.array(position), np.array(rotation).reshape(3, 3), self.safe_stiffness.copy(), None)
 
     def _safe_action(self) -> None:
         cmd = self.safe_command()
