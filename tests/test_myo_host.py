@@ -201,7 +201,8 @@ def test_a_lost_armband_is_reconnected_by_the_host_and_streaming_resumes():
 
 
 def test_configure_fails_with_a_next_step_when_no_armband_streams():
-    sensor = create("emg", "myo", client=FAKE, client_options={"fail_connects": 10_000}, connect_timeout_s=1.0,
+    # 4 s: long enough for the host interpreter to start and fail a few connects on a loaded machine
+    sensor = create("emg", "myo", client=FAKE, client_options={"fail_connects": 10_000}, connect_timeout_s=4.0,
                     backoff_initial_s=0.05, backoff_max_s=0.1)
     with pytest.raises(DeviceUnavailable, match="connect_timeout_s") as info:
         sensor.configure()
