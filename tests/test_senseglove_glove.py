@@ -247,6 +247,33 @@ def test_connection_loss_goes_stale_then_unavailable_and_recovers(glove, stub, c
     assert glove.state == "inactive" and glove.read().flags == 0
 
 
+def test_no_pose_yet_is_counted_and_times_out_like_a_lost_glove(glove, stub, clock, monkeypatch):
+    """Connected, but sg_get_hand_angles returns 0 (no pose: SenseCom still calibrating). The stub always has a
+    pose, so the real binding's call is wrapped to return the SDK's 0 while ``calibrating``."""
+    glove.configure()
+    glove.activate()
+    glove.read()
+    shim = glove._shim
+    real = shim.hand_angles
+    calibrating = True
+    monkeypatch.setattr(shim, "hand_angles", lambda right: (0, real(right)[1]) if calibrating else real(right))
+    clock.advance(10 * MS)
+    assert glove.read().flags & F.STALE and glove.faults["no_pose"] == 1
+    clock.advance(300 * MS)
+    assert glove.read().flags & F.STALE and glove.faults["no_pose"] == 1  # counted once per episode
+    calibrating = False
+    clock.advance(10 * MS)
+    assert glove.read().flags == 0  # a pose again: the episode ends
+    calibrating = True
+    clock.advance(10 * MS)
+    glove.read()
+    assert glove.faults["no_pose"] == 2
+    clock.advance(600 * MS)
+    with pytest.raises(DeviceUnavailable, match="no hand pose for 0.60 s"):
+        glove.read()
+    assert glove.state == "error" and glove.faults["connection_lost"] == 0
+
+
 def test_safe_action_is_sent_at_once_outside_the_rate_limit(glove, stub, clock):
     glove.configure()
     glove.activate()

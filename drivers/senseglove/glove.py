@@ -6,8 +6,10 @@ memory of the SGConnect process (SenseCom), so each shim call is short, and the 
 What must hold:
 - ``read()`` polls hand angles at most ``poll_hz`` (the Nova updates at about 60 Hz, devices.md §4.5; between
   polls the previous reading comes back flagged STALE), converts them (:mod:`.convert`) and flags clamped or
-  non-finite values (the arrays of a reading are read-only: STALE repeats share them); a lost glove gives STALE readings for ``connection_timeout_s``, then the device fails with
-  :class:`DeviceUnavailable` (``configure()`` reconnects).
+  non-finite values (the arrays of a reading are read-only: STALE repeats share them). No pose gives STALE
+  readings, counted once per cause (``connection_lost``: the glove is gone; ``no_pose``: connected but
+  ``sg_get_hand_angles`` returns 0, e.g. while SenseCom calibrates); after ``connection_timeout_s`` without a
+  pose, whatever the cause, the device fails with :class:`DeviceUnavailable` (``configure()`` reconnects).
 - Haptic commands (``write``) are rate-limited to ``haptic_rate_hz`` (the glove's 200 Hz): a command is flushed
   (``sg_set_*`` then one ``sg_send``) at once if the last flush is at least one period old, otherwise it waits
   for the next ``read()``/``write()`` after the period has passed; the newest force-feedback and squeeze levels
@@ -97,7 +99,8 @@ class SenseGlove(DataGlove):
         self._motor_until = dict.fromkeys(NOVA2_MOTORS, 0)
         self._last_flush: int | None = None
         self._last_poll: int | None = None
-        self._lost_since: int | None = None
+        self._lost_since: int | None = None  # first poll of the current run without a pose
+        self._lost_reason: str | None = None
         self._last: GloveState | None = None
         self._last_raw = np.zeros(45)  # last finite SDK angles; the flat reference once configured
         self._fresh = False
@@ -163,22 +166,31 @@ class SenseGlove(DataGlove):
         self._last_poll = now
         rc, angles = self._shim.hand_angles(self._right)
         if rc == 1:
-            self._lost_since = None
+            self._lost_since = self._lost_reason = None
             return self._convert(angles, now)
         if rc == binding.ERR_NOT_CONNECTED:
-            if self._lost_since is None:
-                self._lost_since = now
-                self.count_fault("connection_lost", f"{self._name()}: glove disconnected")
-            elif now - self._lost_since > self._timeout:
-                err = DeviceUnavailable(
-                    f"{self._name()}: the glove has been disconnected for {(now - self._lost_since) / 1e9:.2f} s: "
-                    "check its battery and the Bluetooth link (SenseCom), then configure() again"
-                )
-                self.fail(str(err))
-                raise err
-        elif rc != 0:
+            self._no_pose(now, "connection_lost", "glove disconnected",
+                          "the glove has been disconnected for {:.2f} s: check its battery and the Bluetooth link "
+                          "(SenseCom), then configure() again")
+        elif rc == 0:
+            self._no_pose(now, "no_pose", "connected, but the SDK has no hand pose yet (calibrating?)",
+                          "the glove has given no hand pose for {:.2f} s although connected: finish its "
+                          "calibration in SenseCom (hand flat, then a fist), then configure() again")
+        else:
             self.count_fault("sdk_error", f"{self._name()}: sg_get_hand_angles returned {rc}")
         return self._stale()
+
+    def _no_pose(self, now: int, reason: str, what: str, fatal: str) -> None:
+        """No pose this poll: count each new cause once; no pose for ``connection_timeout_s`` fails the device."""
+        if self._lost_since is None:
+            self._lost_since = now
+        if reason != self._lost_reason:
+            self._lost_reason = reason
+            self.count_fault(reason, f"{self._name()}: {what}")
+        elif now - self._lost_since > self._timeout:
+            err = DeviceUnavailable(f"{self._name()}: " + fatal.format((now - self._lost_since) / 1e9))
+            self.fail(str(err))
+            raise err
 
     def _convert(self, angles: np.ndarray, now: int) -> GloveState:
         raw = np.array(angles, dtype=np.float64).reshape(45)
