@@ -107,9 +107,11 @@ def test_master_emg_and_stylus_drive_the_follower_arm_and_its_loss_makes_it_safe
     assert m_status["emg"]["state"] == "tracking"
     # master gone: safe within the watchdog timeout (+ slack for a loaded machine), pose held at safe stiffness
     assert safe["reason"] in ("stale", "master_gone")
-    # (generous: a loaded machine makes the follower skip whole periods; the trip on the first tick past the
-    # timeout is checked tick by tick in tests/test_daemons_feedback.py)
-    assert safe["t_ns"] - safe["last_command_ns"] <= safe["timeout_ns"] + 25 * MS
+    timeout, last = safe["timeout_ns"], safe["last_command_ns"]
+    if safe["reason"] == "stale":  # on the first of the follower's ticks past the timeout (however late it woke)
+        assert safe["previous_tick_ns"] - last <= timeout < safe["t_ns"] - last, safe
+    else:  # the master's liveliness token went first
+        assert safe["t_ns"] - last <= timeout, safe
     assert after["arm"]["stiffness"][:3] == [SAFE_K] * 3
     held = after["arm"]["position_m"]
     last_active = active[-1]["arm"]["position_m"]
