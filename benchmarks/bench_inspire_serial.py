@@ -1,6 +1,11 @@
 """Inspire serial driver: state-update rate against what the wire allows for the registers it reads.
 
-    .venv/bin/python benchmarks/bench_inspire_serial.py [--seconds 2] [--turnaround 0] [--json FILE]
+    .venv/bin/python benchmarks/bench_inspire_serial.py [--seconds 2] [--baud 115200] [--turnaround 0] [--json FILE]
+
+Verdict: the default configuration (feedback "auto" = the block read, driven by a 1 kHz loop) must reach
+``TARGET`` (90 %) of its wire limit; the script prints PASS or MISS with the figures and exits 1 on a miss
+(2 if the emulator did not start). With ``--turnaround`` the hand's delay, not the wire, limits the rate, so
+no verdict is given.
 
 The firmware emulator runs in its own process on a pty and **paces every reply at the configured baud rate**
 (10 bits per byte, 8N1: a reply is released when request + reply bytes could have crossed a 115200-baud
@@ -32,22 +37,22 @@ import numpy as np
 TARGET = 0.90
 
 
-def _serve(link: str, ready, stop, turnaround: float) -> None:
+def _serve(link: str, ready, stop, turnaround: float, baudrate: int) -> None:
     from teleimpedance.hal_sim.inspire_emulator import InspireEmulator, KinematicBackend
 
-    with InspireEmulator(backend=KinematicBackend(), turnaround_s=turnaround) as emu:
+    with InspireEmulator(backend=KinematicBackend(), baudrate=baudrate, turnaround_s=turnaround) as emu:
         emu.serve_pty(link)
         emu.start()
         ready.set()
         stop.wait()
 
 
-def measure(link: str, block: bool, poll_hz: int, seconds: float) -> dict:
+def measure(link: str, block: bool, poll_hz: int, seconds: float, baudrate: int) -> dict:
     from teleimpedance.drivers.inspire import InspireSerialHand
     from teleimpedance.runtime.clock import RealClock
     from teleimpedance.runtime.hal import flags
 
-    hand = InspireSerialHand(link, feedback="block" if block else "split")
+    hand = InspireSerialHand(link, baudrate=baudrate, feedback="block" if block else "split")
     hand.configure()
     hand.activate()
     clock = RealClock()
@@ -93,6 +98,8 @@ def measure(link: str, block: bool, poll_hz: int, seconds: float) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=2.0, help="duration of each of the four runs")
+    parser.add_argument("--baud", type=int, choices=(115200, 57600, 19200), default=115200,
+                        help="baud rate of the driver and the emulator's pacing (the hand's BAUD values)")
     parser.add_argument("--turnaround", type=float, default=0.0, help="emulated hand turnaround per reply, s")
     parser.add_argument("--json", default=None, help="also write the results to this file")
     args = parser.parse_args()
@@ -104,23 +111,23 @@ def main() -> int:
     ctx = mp.get_context("spawn")
     link = os.path.join(tempfile.mkdtemp(prefix="bench-inspire-"), "ttyINSPIRE")
     ready, stop = ctx.Event(), ctx.Event()
-    server = ctx.Process(target=_serve, args=(link, ready, stop, args.turnaround), daemon=True)
+    server = ctx.Process(target=_serve, args=(link, ready, stop, args.turnaround, args.baud), daemon=True)
     server.start()
     results = []
     try:
         if not ready.wait(30):
             console.print("[red]emulator process did not start[/red]")
-            return 1
+            return 2
         runs = [(False, 1000), (False, 10_000), (True, 1000), (True, 10_000)]
         with console.status("measuring") as status:
             for block, hz in runs:
                 status.update(f"{'block' if block else 'split'} layout, polled at {hz} Hz, {args.seconds} s")
-                results.append(measure(link, block, hz, args.seconds))
+                results.append(measure(link, block, hz, args.seconds, args.baud))
     finally:
         stop.set()
         server.join(5)
 
-    table = Table(title=f"Inspire serial state rate vs wire limit (115200 baud, emulator paced at 10 bits/byte, "
+    table = Table(title=f"Inspire serial state rate vs wire limit ({args.baud} baud, emulator paced at 10 bits/byte, "
                         f"turnaround {args.turnaround * 1e3:.1f} ms)")
     for col in ("feedback", "polled at", "bytes/state", "wire limit Hz", "measured Hz", "ratio",
                 "poll-bound Hz", "vs poll-bound", "interval p50/p99 ms", "read() p50/p99/max µs", "faults"):
@@ -134,11 +141,20 @@ def main() -> int:
                       f"{r['read_us_p50']:.0f} / {r['read_us_p99']:.0f} / {r['read_us_max']:.0f}",
                       ", ".join(f"{k}={v}" for k, v in r["faults"].items()) or "none")
     console.print(table)
-    console.print(f"target: ratio >= {TARGET * 100:.0f} % of the wire limit for the registers read")
+    default = next(r for r in results if r["layout"].startswith("block") and r["poll_hz"] == 1000)
+    verdict = None if args.turnaround > 0 else default["ratio"] >= TARGET
+    figures = (f"block read polled at 1 kHz (the default): {default['measured_hz']:.1f} of "
+               f"{default['wire_limit_hz']:.1f} states/s = {default['ratio'] * 100:.1f} %, "
+               f"target >= {TARGET * 100:.0f} % of the wire limit")
+    if verdict is None:
+        console.print(f"no verdict (turnaround {args.turnaround * 1e3:.1f} ms limits the rate, not the wire): {figures}")
+    else:
+        console.print(f"[{'green' if verdict else 'red'}]{'PASS' if verdict else 'MISS'}[/]: {figures}")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"turnaround_s": args.turnaround, "runs": results}, fh, indent=2)
-    return 0
+            json.dump({"baud": args.baud, "turnaround_s": args.turnaround, "target": TARGET, "pass": verdict,
+                       "runs": results}, fh, indent=2)
+    return 1 if verdict is False else 0
 
 
 if __name__ == "__main__":
