@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 from teleimpedance.runtime.experiments.grasp import (
-    ALL_OBJECTS, CEILING_MARGIN_N, F_R_RANGE_N, GRASP_OBJECTS, K_R_RANGE, MODES, Settings, ceiling_excess_N,
-    orderings, run_experiment, trial_setup,
+    ALL_OBJECTS, CEILING_MARGIN_N, FIXED_GAIN_MARGIN_N, F_R_RANGE_N, GRASP_OBJECTS, K_R_RANGE, MODES, Settings,
+    ceiling_excess_N, fixed_gain_excess_N, orderings, pre_ceiling_peak_N, run_experiment, trial_setup,
 )
 from teleimpedance.runtime.experiments.grasp_trial import run_trial
 from teleimpedance.tasks.vibrotactile import VibrotactileParams
@@ -43,7 +43,7 @@ def test_json_has_exactly_the_documented_shape(report):
     for mode in MODES:
         assert set(out["grasp"][mode]) == set(GRASP_OBJECTS)
         for cell in out["grasp"][mode].values():
-            assert set(cell) == {"mean_N", "std_N"} and cell["mean_N"] > 0 and cell["std_N"] >= 0
+            assert set(cell) == {"mean_N", "std_N"} and cell["mean_N"] > 0 and cell["std_N"] > 0
     assert set(out["identification"]) == set(ALL_OBJECTS)
     for obj, cell in out["identification"].items():
         assert set(cell) == {"F_r", "K_r", "stiffness_N_per_m"}
@@ -51,9 +51,11 @@ def test_json_has_exactly_the_documented_shape(report):
 
 
 def test_no_faults_no_divergence_no_bad_targets(report):
-    """Nothing went wrong in any trial. The one counter allowed: hal_sim's joint angles read a fraction of a
-    mrad below the open stop at rest (MuJoCo's soft joint limit), which the HAL clamps, flags and counts."""
-    assert set(report.faults) <= {"hand.reading_repaired"}, report.faults
+    """Nothing went wrong in any trial: no HAL fault, bad target, non-finite force or physics divergence.
+    hal_sim's joint angles read a fraction of a mrad below the open stop at rest (MuJoCo's soft joint limit);
+    the HAL clamps positions up to 2 mrad past a limit without counting, so not even ``hand.reading_repaired``
+    is counted."""
+    assert report.faults == {}, report.faults
 
 
 def test_mean_and_std_are_over_the_trials_stabilised_forces(report):
@@ -101,6 +103,53 @@ def test_adaptive_force_never_exceeds_F_r_plus_margin(report):
             assert ceiling_excess_N(r) <= CEILING_MARGIN_N, (obj, r.trial, ceiling_excess_N(r))
             # and the settled force of every finger is at or under F_r itself
             assert (r.force[r.window(SETTINGS.stable_s)].mean(axis=0) <= r.F_r + 1e-3).all()
+
+
+def test_before_the_ceiling_holds_adaptive_force_is_the_fixed_gain_force(report):
+    """The interval the F_r ceiling does not cover (start → identification + CEILING_SETTLE_S): before
+    identification the adaptive trial *is* the paired fixed-gain trial (same draw, same gain: identical force
+    trace); in the settle interval its peak stays within FIXED_GAIN_MARGIN_N of the fixed-gain peak. Its peak
+    is not bounded by F_r: on the stiff objects the fixed gain presses harder than the F_r it identifies."""
+    excess_over_f_r = {}
+    for obj in GRASP_OBJECTS:
+        for a, f in zip(report.trials[("adaptive", obj)], report.trials[("fixed", obj)]):
+            assert a.trial == f.trial and a.identification is not None
+            before = a.t < a.identified_at_s
+            assert before.sum() > 1000  # contact ~1.2 s, identified 1 s later
+            np.testing.assert_array_equal(a.force[before], f.force[before])
+            assert fixed_gain_excess_N(a, f) <= FIXED_GAIN_MARGIN_N, (obj, a.trial, fixed_gain_excess_N(a, f))
+            assert pre_ceiling_peak_N(a) >= a.force[before].max()
+            excess_over_f_r[obj] = max(excess_over_f_r.get(obj, -math.inf), pre_ceiling_peak_N(a) - a.F_r)
+    # what the documented bound is about: the hard bottle's fixed-gain phase goes over its F_r, the sponge's not
+    assert excess_over_f_r["hard_bottle"] > CEILING_MARGIN_N and excess_over_f_r["sponge"] < 0.0, excess_over_f_r
+    assert f"before that, adaptive force never above the fixed gain's + {FIXED_GAIN_MARGIN_N:g} N" in orderings(report)
+
+
+def test_one_trial_has_no_spread_null_in_json_na_in_the_table(report):
+    """With one trial the std is unknown, not 0: ``None`` (JSON null) and "n/a" in the printed table."""
+    import io
+
+    from rich.console import Console
+
+    from teleimpedance.runtime.experiments.grasp import GraspReport, print_report, spread
+
+    assert spread([1.2], ddof=1) is None and spread([1.2, math.nan], ddof=0) is None
+    assert spread([1.0, 2.0], ddof=1) == pytest.approx(math.sqrt(0.5))
+    one = GraspReport(
+        settings=replace(SETTINGS, trials=1),
+        grasp={m: {o: {"mean_N": report.grasp[m][o]["mean_N"], "std_N": None} for o in GRASP_OBJECTS} for m in MODES},
+        identification=report.identification,
+        trials={key: rs[:1] for key, rs in report.trials.items()},
+        identification_trials=report.identification_trials,
+        online_identification={o: {"F_r": (v["F_r"][0], None), "K_r": (v["K_r"][0], None)}
+                               for o, v in report.online_identification.items()},
+        timing=report.timing,
+    )
+    assert json.loads(json.dumps(one.to_json()))["grasp"]["fixed"]["sponge"]["std_N"] is None
+    buf = io.StringIO()
+    print_report(one, Console(file=buf, width=200))
+    text = buf.getvalue()
+    assert "± n/a" in text and "± 0.00" not in text, text
 
 
 def test_identification_grows_with_stiffness_in_range_and_metal_at_the_maximum(report):
@@ -194,6 +243,8 @@ def test_cli_smoke(tmp_path):
     assert set(data) == {"grasp", "identification"} and set(data["grasp"]) == {"adaptive"}
     assert set(data["grasp"]["adaptive"]) == set(GRASP_OBJECTS) and set(data["identification"]) == set(ALL_OBJECTS)
     assert all(math.isfinite(c["mean_N"]) for row in data["grasp"].values() for c in row.values())
+    assert all(c["std_N"] is None for row in data["grasp"].values() for c in row.values())  # one trial: null
+    assert "± n/a" in proc.stdout and "± 0.00" not in proc.stdout
     assert "trials/s" in proc.stdout and "real time" in proc.stdout and "1.19 ± 0.08" in proc.stdout
     for name in ("force_profiles.png", "table2.png", "identification.png", "stiffness_profiles.png"):
         assert (plots / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

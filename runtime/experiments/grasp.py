@@ -59,13 +59,21 @@ SIM_HAND_MOMENT_ARMS_M: tuple[float, ...] = (0.046, 0.054, 0.057, 0.054, 0.049, 
 F_R_RANGE_N = (1.0, 4.0)
 K_R_RANGE = (1.0, 5.0)
 
-#: The adaptive force ceiling: from ``CEILING_SETTLE_S`` after identification on, no fingertip force exceeds
-#: F_r + ``CEILING_MARGIN_N``. The settle time is how long a finger takes to back off once its closing torque is
-#: capped at F_r·r (before identification the fixed gain may press harder than the F_r it then identifies);
-#: the margin covers the fingertip lever's load dependence (±2 % of the calibrated lever: tip friction, see
-#: SIM_HAND_MOMENT_ARMS_M), i.e. 0.08 N at 4 N. Measured: at most +0.05 N over 8 trials on each object.
+#: The adaptive force bounds, one per interval of an adaptive trial (docs/experiments.md, "Adaptive force bounds"):
+#:
+#: - [start, identified): F_r is not known yet and the pipeline runs the fixed gain K_0, so the adaptive force
+#:   *is* the fixed-gain force: the trace equals the paired fixed-gain trial's exactly. It is not bounded by the
+#:   F_r identified at the end of it: the fixed gain may press harder (measured, 10 trials each: up to F_r + 2.10
+#:   N on the metal bottle, + 1.22 N hard, + 0.25 N medium, + 0.18 N soft bottle; the sponge stays 0.30 N under).
+#: - [identified, identified + CEILING_SETTLE_S): the closing torque is capped at F_r·r from identification on,
+#:   and a finger takes a few tens of ms to back off: the force stays at or under the paired fixed-gain trial's
+#:   peak over the same interval + ``FIXED_GAIN_MARGIN_N`` (measured: + 2e-5 N, the DCP's start overshoot).
+#: - [identified + CEILING_SETTLE_S, end]: no fingertip force exceeds F_r + ``CEILING_MARGIN_N``. The margin
+#:   covers the fingertip lever's load dependence (±2 % of the calibrated lever: tip friction, see
+#:   SIM_HAND_MOMENT_ARMS_M), i.e. 0.08 N at 4 N. Measured: at most +0.05 N over 8 trials on each object.
 CEILING_SETTLE_S = 0.05
 CEILING_MARGIN_N = 0.1
+FIXED_GAIN_MARGIN_N = 0.01
 
 #: Earliest start of the stabilised window (s into a trial): contact ≈ 1.2 s (±0.1 s with the operator's
 #: spread), identified 1 s later, then the DCP's K_0 → K_r transition, whose phase runs at R = F/F_r ≤ 1.
@@ -182,11 +190,12 @@ class GraspReport:
     the plots and the tests."""
 
     settings: Settings
-    grasp: dict  # mode -> object -> {"mean_N", "std_N"}
+    grasp: dict  # mode -> object -> {"mean_N", "std_N"} (std_N None for a single trial)
     identification: dict  # object -> {"F_r", "K_r", "stiffness_N_per_m"}
     trials: dict  # (mode, object) -> [TrialResult]
     identification_trials: dict  # object -> TrialResult (nominal operator)
-    online_identification: dict  # object -> {"F_r": (mean, std), "K_r": (mean, std)} over the adaptive trials
+    online_identification: dict  # object -> {"F_r": (mean, std), "K_r": (mean, std)} over the adaptive trials (std
+    # population, None for a single trial)
     timing: dict = field(default_factory=dict)
     faults: dict = field(default_factory=dict)  # device faults, bad targets/forces, physics divergences summed (non-zero)
 
@@ -237,7 +246,7 @@ def run_experiment(settings: Settings | None = None, progress=None) -> GraspRepo
         grasp[mode] = {}
         for obj in settings.grasp_objects:
             f = np.array([r.stabilised_force(settings.stable_s) for r in trials[(mode, obj)]])
-            grasp[mode][obj] = {"mean_N": float(f.mean()), "std_N": float(f.std(ddof=1)) if f.size > 1 else 0.0}
+            grasp[mode][obj] = {"mean_N": float(f.mean()), "std_N": spread(f, ddof=1)}
     identification = {}
     for obj, r in ident_trials.items():
         if r.identification is None:
@@ -249,8 +258,8 @@ def run_experiment(settings: Settings | None = None, progress=None) -> GraspRepo
         if mode == "adaptive":
             fr = np.array([r.F_r for r in rs])
             kr = np.array([r.K_r for r in rs])
-            online[obj] = {"F_r": (float(np.nanmean(fr)), float(np.nanstd(fr))),
-                           "K_r": (float(np.nanmean(kr)), float(np.nanstd(kr)))}
+            online[obj] = {"F_r": (float(np.nanmean(fr)), spread(fr, ddof=0)),
+                           "K_r": (float(np.nanmean(kr)), spread(kr, ddof=0))}
     faults: dict[str, int] = {}
     for r in [r for rs in trials.values() for r in rs] + list(ident_trials.values()):
         counts = {f"hand.{k}": v for k, v in r.faults["hand"].items()}
@@ -267,6 +276,16 @@ def run_experiment(settings: Settings | None = None, progress=None) -> GraspRepo
     return GraspReport(settings, grasp, identification, trials, ident_trials, online, timing, faults)
 
 
+def spread(values, ddof: int) -> float | None:
+    """Standard deviation of the finite ``values`` (``ddof`` 1: the sample std), or ``None`` when fewer than two
+    are finite: one trial has no spread (the table prints "n/a", the JSON ``null``), it is not a spread of 0."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.std(ddof=ddof)) if v.size > 1 else None
+
+
 # ---------------------------------------------------------------------------------------------- checks
 def ceiling_excess_N(trial) -> float:
     """Largest fingertip force minus F_r from ``CEILING_SETTLE_S`` after identification to the trial's end
@@ -275,6 +294,30 @@ def ceiling_excess_N(trial) -> float:
         return math.nan
     after = trial.t >= trial.identified_at_s + CEILING_SETTLE_S
     return float(trial.force[after].max() - trial.F_r) if after.any() else math.nan
+
+
+def pre_ceiling_peak_N(trial) -> float:
+    """Largest fingertip force from the trial's start to ``CEILING_SETTLE_S`` after identification: the interval
+    the F_r ceiling does not cover (NaN if the trial never identified)."""
+    if trial.identification is None:
+        return math.nan
+    return float(trial.force[trial.t < trial.identified_at_s + CEILING_SETTLE_S].max())
+
+
+def fixed_gain_excess_N(adaptive, fixed) -> float:
+    """How far the adaptive trial's force rises above the paired fixed-gain trial's before the F_r ceiling holds:
+    the largest sample difference before identification (0 when the traces are identical), or, in the settle
+    interval, the adaptive peak minus the fixed-gain peak over it, whichever is larger (NaN if not identified)."""
+    if adaptive.identification is None:
+        return math.nan
+    n = min(adaptive.t.size, fixed.t.size)
+    t = adaptive.t[:n]
+    before = t < adaptive.identified_at_s
+    settle = ~before & (t < adaptive.identified_at_s + CEILING_SETTLE_S)
+    excess = float((adaptive.force[:n][before] - fixed.force[:n][before]).max()) if before.any() else 0.0
+    if settle.any():
+        excess = max(excess, float(adaptive.force[:n][settle].max() - fixed.force[:n][settle].max()))
+    return excess
 
 
 def orderings(report: GraspReport) -> dict[str, bool]:
@@ -290,7 +333,13 @@ def orderings(report: GraspReport) -> dict[str, bool]:
         all(g[m][a]["mean_N"] < g[m][b]["mean_N"] for a, b in zip(objs, objs[1:])) for m in modes)
     if "adaptive" in g:
         excess = [ceiling_excess_N(r) for o in objs for r in report.trials[("adaptive", o)]]
-        out[f"adaptive force never above F_r + {CEILING_MARGIN_N:g} N"] = all(e <= CEILING_MARGIN_N for e in excess)
+        out[f"adaptive force never above F_r + {CEILING_MARGIN_N:g} N from {CEILING_SETTLE_S * 1e3:g} ms after "
+            "identification"] = all(e <= CEILING_MARGIN_N for e in excess)
+        if "fixed" in g:
+            paired = [fixed_gain_excess_N(a, f) for o in objs
+                      for a, f in zip(report.trials[("adaptive", o)], report.trials[("fixed", o)])]
+            out[f"before that, adaptive force never above the fixed gain's + {FIXED_GAIN_MARGIN_N:g} N"] = all(
+                e <= FIXED_GAIN_MARGIN_N for e in paired)
     ident = [report.identification[o] for o in ALL_OBJECTS]
     out["F_r and K_r grow with stiffness"] = all(
         a["F_r"] < b["F_r"] and a["K_r"] < b["K_r"] for a, b in zip(ident, ident[1:]))
@@ -325,8 +374,8 @@ def settings_from_args(args) -> Settings:
                     modes=modes, k0=args.k0)
 
 
-def _fmt(mean: float, std: float) -> str:
-    return f"{mean:.2f} ± {std:.2f}"
+def _fmt(mean: float, std: float | None) -> str:
+    return f"{mean:.2f} ± {'n/a' if std is None else f'{std:.2f}'}"
 
 
 def print_report(report: GraspReport, console) -> None:
@@ -354,6 +403,10 @@ def print_report(report: GraspReport, console) -> None:
         ident.add_row(o.replace("_", " "), f"{r['stiffness_N_per_m']:.0f}", f"{r['F_r']:.2f}", f"{r['K_r']:.2f}",
                       _fmt(*on["F_r"]) if on else "-", _fmt(*on["K_r"]) if on else "-")
     console.print(ident)
+    if "adaptive" in report.grasp:
+        over = {o: max(pre_ceiling_peak_N(r) - r.F_r for r in report.trials[("adaptive", o)]) for o in objs}
+        console.print("adaptive peak force before the F_r ceiling holds (fixed-gain phase), largest over the trials: "
+                      + ", ".join(f"{o.replace('_', ' ')} F_r {v:+.2f} N" for o, v in over.items()))
     for claim, ok in orderings(report).items():
         console.print(f"{'[green]holds[/green]' if ok else '[red]fails[/red]'}: {claim}")
     if report.faults:

@@ -5,6 +5,7 @@ report.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 MODE_COLOURS = {"position": "C3", "fixed": "C1", "adaptive": "C0"}
@@ -39,7 +40,8 @@ def plot_force_profiles(report, out_dir: Path) -> Path:
             g = report.grasp[mode][obj]
             t_end = s.duration_s
             ax.axvspan(t_end - s.stable_s, t_end, color="0.9", zorder=0)
-            ax.set_title(f"{mode} · {obj}: {g['mean_N']:.2f} ± {g['std_N']:.2f} N", fontsize=8)
+            std = "n/a" if g["std_N"] is None else f"{g['std_N']:.2f}"
+            ax.set_title(f"{mode} · {obj}: {g['mean_N']:.2f} ± {std} N", fontsize=8)
             ax.set_ylim(0, top * 1.05)
             if j == 0:
                 ax.set_ylabel("mean fingertip force (N)", fontsize=7)
@@ -68,7 +70,7 @@ def plot_table2(report, out_dir: Path) -> Path:
     fig, ax = plt.subplots(figsize=(1.8 * len(objs) + 2, 3.6))
     for k, mode in enumerate(modes):
         means = [report.grasp[mode][o]["mean_N"] for o in objs]
-        stds = [report.grasp[mode][o]["std_N"] for o in objs]
+        stds = [_bar(report.grasp[mode][o]["std_N"]) for o in objs]
         pos = x + (k - (len(modes) - 1) / 2) * width
         ax.bar(pos, means, width, yerr=stds, capsize=3, color=MODE_COLOURS.get(mode, "k"), label=f"{mode} (ours)")
         paper = [PAPER_TABLE2.get(mode, {}).get(o) for o in objs]
@@ -85,6 +87,11 @@ def plot_table2(report, out_dir: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _bar(std: float | None) -> float:
+    """An error bar for a spread that may be unknown (one trial: no bar drawn, rather than a bar of zero)."""
+    return math.nan if std is None else std
 
 
 def plot_identification(report, out_dir: Path) -> Path:
@@ -104,7 +111,8 @@ def plot_identification(report, out_dir: Path) -> Path:
         have = [o for o in ALL_OBJECTS if o in online]
         if have:
             ax.errorbar([ident[o]["stiffness_N_per_m"] for o in have], [online[o][key][0] for o in have],
-                        yerr=[online[o][key][1] for o in have], fmt="k.", capsize=3, label="adaptive trials (online)")
+                        yerr=[_bar(online[o][key][1]) for o in have], fmt="k.", capsize=3,
+                        label="adaptive trials (online)")
         for o, kk in zip(ALL_OBJECTS, k):
             ax.annotate(o.replace("_", " "), (kk, ident[o][key]), textcoords="offset points", xytext=(4, -12),
                         fontsize=7)
