@@ -39,7 +39,10 @@ def default_weights() -> np.ndarray:
 class GloveMappingParams:
     """Filter length and scale transform; the paper names both steps but gives no numbers (ours documented)."""
 
-    window: int = 5  # samples in the sliding mean (25 ms at the glove's 200 Hz)
+    # Samples in the sliding mean: 80 ms at the sim glove's 62.5 Hz (the grasp experiment feeds each new sample
+    # once), ~83 ms at a Nova 2's ~60 Hz. A caller that feeds every tick of a faster loop, repeats included,
+    # gets a window of `window` ticks instead.
+    window: int = 5
     weights: np.ndarray = field(default_factory=default_weights)
     glove_open_rad: tuple[float, ...] = (0.0,) * 6
     glove_closed_rad: tuple[float, ...] = (2.8, 2.8, 2.8, 2.8, 1.0, 0.8)
