@@ -48,7 +48,10 @@ class TransportConfig(_Section):
     command_rate_hz: float = Field(200.0, gt=0, le=5000, description="Rate at which the master publishes hand commands.")
     state_rate_hz: float = Field(200.0, gt=0, le=5000, description="Rate at which the follower publishes hand state.")
     feedback_rate_hz: float = Field(100.0, gt=0, le=5000, description="Rate at which the follower publishes feedback.")
-    ping_rate_hz: float = Field(10.0, ge=0, le=1000, description="Latency pings per second from each daemon (0 = off).")
+    ping_rate_hz: float = Field(
+        10.0, gt=0, le=1000,
+        description="Latency pings per second from each daemon. Not optional: the follower judges a command's "
+                    "freshness by its age, which needs the clock offset these pings measure.")
     ring_capacity: int = Field(8, ge=1, le=4096, description="Samples kept per high-rate subscriber ring (oldest dropped).")
     express: bool = Field(True, description="Send high-rate samples at once instead of batching them.")
     drop_wait_us: int = Field(
