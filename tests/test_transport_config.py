@@ -79,3 +79,9 @@ def test_keys():
         keys.key("demo", "follower", "command")
     with pytest.raises(ValueError, match="rig name"):
         keys.key("de/mo", "master", "command")
+
+
+def test_pings_cannot_be_turned_off_because_freshness_needs_the_clock_offset():
+    with pytest.raises(Exception, match="greater than 0"):
+        TransportConfig.model_validate({"ping_rate_hz": 0})
+    assert TransportConfig.model_validate({"ping_rate_hz": 0.5}).ping_rate_hz == 0.5
