@@ -17,7 +17,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from . import registers as R
-from .can_protocol import CanIdError, decode_id, encode_id, split_per_dof, write_succeeded
+from .can_protocol import ECHOING_INTERFACES, CanIdError, EchoFilter, decode_id, encode_id, split_per_dof, write_succeeded
 from .hand_base import InspireHand
 from .transaction import LinkDown, Listener, Transaction
 
@@ -55,8 +55,10 @@ class CanEngine:
     """
 
     def __init__(self, bus_factory, hand_id: int, reply_timeout_s: float, max_attempts: int, window: int,
-                 listener: Listener) -> None:
+                 listener: Listener, echoes: bool = False) -> None:
         self.bus_factory = bus_factory
+        #: Set on an interface that returns our own frames (:data:`ECHOING_INTERFACES`): they are skipped.
+        self.echo = EchoFilter() if echoes else None
         self.hand_id = hand_id
         self.reply_timeout_ns = int(reply_timeout_s * 1e9)
         self.late_window_ns = self.reply_timeout_ns // 2
@@ -119,11 +121,13 @@ class CanEngine:
         self._inflight.clear()
         base = can_register_address(txn.address)
         for addr, piece in split_per_dof(base, txn.data, txn.width):
+            can_id = encode_id(R.CAN_FLAG_WRITE, addr, self.hand_id)
             try:
-                self.bus.send(can.Message(arbitration_id=encode_id(R.CAN_FLAG_WRITE, addr, self.hand_id),
-                                          is_extended_id=True, data=piece), timeout=0)
+                self.bus.send(can.Message(arbitration_id=can_id, is_extended_id=True, data=piece), timeout=0)
             except (can.CanError, OSError) as exc:
                 raise LinkDown(str(exc)) from exc
+            if self.echo is not None:
+                self.echo.sent(can_id, piece)
 
     def _send(self, job: _FrameJob, now_ns: int) -> None:
         import can
@@ -136,6 +140,8 @@ class CanEngine:
             self.bus.send(can.Message(arbitration_id=job.can_id, is_extended_id=True, data=job.data), timeout=0)
         except (can.CanError, OSError) as exc:
             raise LinkDown(str(exc)) from exc
+        if self.echo is not None:
+            self.echo.sent(job.can_id, job.data)
         self._inflight[job.can_id] = job
 
     def _pump(self, now_ns: int) -> None:
@@ -164,6 +170,8 @@ class CanEngine:
             self.listener.transaction_done(txn, bytes(self._result), self._accepted, now_ns)
 
     def _on_message(self, msg, now_ns: int) -> None:
+        if self.echo is not None and self.echo.is_echo(msg.arbitration_id, msg.data):
+            return  # our own request, handed back by the interface
         if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
             self.listener.count("garbage", f"ignored a non-RH56 frame 0x{msg.arbitration_id:X}")
             return
@@ -257,7 +265,8 @@ class InspireCanHand(InspireHand):
                        receive_own_messages=False, **kwargs)
 
     def _make_engine(self) -> CanEngine:
-        return CanEngine(self._open_bus, self.hand_id, self.reply_timeout_s, self.max_attempts, self.window, self)
+        return CanEngine(self._open_bus, self.hand_id, self.reply_timeout_s, self.max_attempts, self.window, self,
+                         echoes=self.interface in ECHOING_INTERFACES)
 
     def _feedback_reads(self) -> list[Transaction]:
         return [

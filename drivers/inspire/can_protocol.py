@@ -78,3 +78,35 @@ def split_per_dof(address: int, data_or_count: bytes | int, width: int) -> list[
 def write_succeeded(data: bytes) -> bool:
     """A write reply means success when it carries no data or only zeros."""
     return not any(data)
+
+
+#: python-can interfaces that hand a node its own transmitted frames back although ``receive_own_messages`` is
+#: off (udp_multicast: multicast loopback delivers every datagram to every member on the host, the sender too).
+ECHOING_INTERFACES = frozenset({"udp_multicast"})
+
+
+class EchoFilter:
+    """Recognises a node's own frames coming back on an echoing bus, so they are not taken for another node's.
+
+    ``sent(id, data)`` after each transmission; ``is_echo(id, data)`` is True (and forgets it) for the first
+    received frame equal to a sent one not yet seen back. An echo travels host-local, so it arrives before any
+    answer to the frame it echoes. At most ``capacity`` frames are remembered (the oldest forgotten first).
+    """
+
+    def __init__(self, capacity: int = 256) -> None:
+        from collections import deque
+
+        self._pending: deque[tuple[int, bytes]] = deque(maxlen=capacity)
+        self.echoes = 0
+
+    def sent(self, can_id: int, data: bytes) -> None:
+        self._pending.append((can_id, bytes(data)))
+
+    def is_echo(self, can_id: int, data: bytes) -> bool:
+        key = (can_id, bytes(data))
+        try:
+            self._pending.remove(key)
+        except ValueError:
+            return False
+        self.echoes += 1
+        return True

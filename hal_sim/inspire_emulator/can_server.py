@@ -16,7 +16,7 @@ from __future__ import annotations
 import threading
 
 from teleimpedance.drivers.inspire import registers as R
-from teleimpedance.drivers.inspire.can_protocol import CanIdError, decode_id, encode_id
+from teleimpedance.drivers.inspire.can_protocol import CanIdError, EchoFilter, decode_id, encode_id
 
 from .faults import Faults
 from .firmware import InspireFirmware
@@ -28,9 +28,12 @@ CAN_BAUD_ADDRESS = R.CAN_ADDRESS["CAN_BAUD"]
 class CanEndpoint:
     """Serve one firmware on one python-can bus; call :meth:`poll` often (the emulator thread does)."""
 
-    def __init__(self, firmware: InspireFirmware, bus, *, faults: Faults | None = None, lock=None) -> None:
+    def __init__(self, firmware: InspireFirmware, bus, *, faults: Faults | None = None, lock=None,
+                 echoes: bool = False) -> None:
         self.firmware = firmware
         self.bus = bus
+        #: On an echoing interface (udp_multicast) our own replies come back: they are skipped, never served.
+        self.echo = EchoFilter() if echoes else None
         self.faults = faults if faults is not None else Faults()
         self.lock = lock if lock is not None else threading.RLock()
         self.can_baud = 0
@@ -43,13 +46,20 @@ class CanEndpoint:
 
     def poll(self, now_ns: int) -> None:
         while (msg := self.bus.recv(timeout=0)) is not None:
+            if self.echo is not None and self.echo.is_echo(msg.arbitration_id, msg.data):
+                continue
             with self.lock:
                 self._handle(msg, now_ns)
         if self._delayed:
             ready = [m for t, m in self._delayed if t <= now_ns]
             self._delayed = [(t, m) for t, m in self._delayed if t > now_ns]
             for m in ready:
-                self.bus.send(m)
+                self._send(m)
+
+    def _send(self, msg) -> None:
+        self.bus.send(msg)
+        if self.echo is not None:
+            self.echo.sent(msg.arbitration_id, msg.data)
 
     def _handle(self, msg, now_ns: int) -> None:
         import can
@@ -95,11 +105,11 @@ class CanEndpoint:
             return
         reply = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=True, data=payload)
         if faults.take("foreign"):
-            self.bus.send(can.Message(arbitration_id=encode_id(flag, address, faults.foreign_id),
-                                      is_extended_id=True, data=payload))
+            self._send(can.Message(arbitration_id=encode_id(flag, address, faults.foreign_id),
+                                   is_extended_id=True, data=payload))
         if payload and faults.take("corrupt"):  # a write's empty ACK has nothing to damage: the fault waits
             reply = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=True, data=payload[:-1])
         if faults.take("slow"):
             self._delayed.append((now_ns + int(faults.slow_s * 1e9), reply))
             return
-        self.bus.send(reply)
+        self._send(reply)

@@ -57,8 +57,11 @@ class InspireEmulator:
         """Open the CAN face on a python-can bus."""
         import can
 
+        from teleimpedance.drivers.inspire.can_protocol import ECHOING_INTERFACES
+
         bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False, **bus_kwargs)
-        self.can = CanEndpoint(self.firmware, bus, faults=self.faults, lock=self.lock)
+        self.can = CanEndpoint(self.firmware, bus, faults=self.faults, lock=self.lock,
+                               echoes=interface in ECHOING_INTERFACES)
 
     @property
     def path(self) -> str | None:

@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
             "teleimpedance emulate inspire",
             "teleimpedance emulate inspire --link /tmp/ttyINSPIRE --object --stiffness 800",
             "teleimpedance emulate inspire --can vcan0                     # socketcan (ip link add vcan0 type vcan)",
-            "teleimpedance emulate inspire --can 239.0.0.1 --can-interface udp_multicast",
+            "teleimpedance emulate inspire --can 239.0.0.1 --can-interface udp_multicast   # needs msgpack",
             "teleimpedance emulate inspire --backend sim --sim-object sponge   # the MuJoCo SimHand behind it",
         ],
     )
@@ -64,8 +64,7 @@ def _run(args) -> int:
                 emu.serve_can(args.can, interface=args.can_interface)
             except Exception as exc:  # python-can raises backend-specific errors for a missing interface
                 print(f"teleimpedance emulate: error: cannot open CAN {args.can_interface}:{args.can}: {exc}; "
-                      "for socketcan create it first (sudo ip link add vcan0 type vcan && sudo ip link set up vcan0)",
-                      file=sys.stderr)
+                      + _can_hint(args.can_interface, args.can), file=sys.stderr)
                 return 1
         print(f"Inspire RH56 emulator (hand id {args.hand_id}, {args.baud} baud, "
               f"{'paced' if not args.no_pace else 'unpaced'}, {args.backend} physics)")
@@ -86,6 +85,17 @@ def _run(args) -> int:
         return 0
     finally:
         emu.close()
+
+
+def _can_hint(interface: str, channel: str) -> str:
+    """What to do next when python-can cannot open ``interface:channel``."""
+    if interface == "socketcan":
+        return (f"create the interface first (virtual: sudo ip link add {channel} type vcan && "
+                f"sudo ip link set up {channel}; an adapter: check `ip link show {channel}`)")
+    if interface == "udp_multicast":
+        return ("the channel must be a multicast group such as 239.0.0.1 (or ff15:7079:7468:6f6e:6465:6d6f:6d63:6173), "
+                "the host must allow multicast on loopback, and python-can needs msgpack (pip install msgpack)")
+    return f"check that python-can supports the interface {interface!r} and the channel name (python-can's interface docs)"
 
 
 def _interrupt(signum, frame) -> None:
