@@ -139,6 +139,7 @@ def test_contact_onset_becomes_one_vibration_event_with_its_onset_time():
     assert last.force_feedback[1] == pytest.approx((1.0 - 0.15) / 3.85, abs=1e-6)
     assert last.force_feedback[[0, 2, 3, 4]].tolist() == [0.0, 0.0, 0.0, 0.0]
     assert last.contact == 0b00010
+    assert daemon.status()["hand"]["contact_onsets"] == 1  # the index's one onset
     st = [s for s in fake.got_states if s.mode == wire.FollowerMode.ACTIVE][-1]
     assert st.contact == 1 << 3 and st.forces[3] == pytest.approx(1.0)
     assert np.allclose(st.positions, 0.3, atol=1e-6)  # position mode: the memory hand went there
@@ -291,3 +292,49 @@ def test_a_failing_glove_stops_the_commands():
     assert before and set(before) == {wire.MasterMode.RUNNING} == {0}
     assert after and set(after) == {wire.MasterMode.ERROR} == {1}
     assert all(m.role == wire.Role.MASTER for _, m in fake.statuses)
+
+
+class SlowGlove(MemoryGlove):
+    """A 62.5 Hz glove read by the 200 Hz glove task: each sample (a new stamp) is read about 3 times."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.now = 0
+
+    def _read_raw(self):
+        from teleimpedance.runtime.hal.glove import GloveState
+
+        k = self.now // 16_000_000  # sample k arrives at 16k ms, flexion 0.1·k rad per joint
+        return GloveState(np.full((5, 2), 0.1 * k), np.zeros(5), 1 + k * 16_000_000)
+
+
+class Sent:
+    def __init__(self) -> None:
+        self.msgs = []
+
+    def send(self, msg) -> int:
+        self.msgs.append(msg)
+        return len(self.msgs)
+
+
+def test_the_glove_window_averages_distinct_samples_not_repeated_reads():
+    rig = rig_for(free_port())
+    glove = SlowGlove()
+    glove.configure()
+    glove.activate()
+    mt = Transport(rig.transport, rig.rig.name, "master", rig.master).open()
+    try:
+        daemon = MasterDaemon(rig, glove, (rig.master.hand_lower_rad, rig.master.hand_upper_rad), mt)
+        daemon.cmd_out = sent = Sent()
+        for tick in range(40):  # 200 Hz for 200 ms: samples 0..12
+            glove.now = tick * 5_000_000
+            daemon.glove_step(glove.now, 0.005)
+    finally:
+        mt.close()
+    assert len(sent.msgs) == 40  # a command every period, repeated samples included
+    last = sent.msgs[-1]
+    assert last.source_ns == 1 + 12 * 16_000_000
+    # the window (5) holds samples 8..12 (flexion 0.8..1.2 rad per joint, 1.6..2.4 per finger): mean 2.0 of the
+    # 2.8 rad range; counting every read would have averaged the reads of samples 10, 11, 11, 11, 12 (2.2 rad)
+    upper = np.array(rig.master.hand_upper_rad)
+    assert np.allclose(last.positions[:4], 2.0 / 2.8 * upper[:4], atol=1e-6)

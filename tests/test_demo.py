@@ -243,9 +243,10 @@ def test_recorder_linger_waits_for_the_daemons_links_to_close():
     assert linger(rec, Links(closes_after=10**9), seconds=0)["s"] < 1 and rec.drains == 1  # off: one last drain
 
 
-def _status(t_s, ticks, received, contact=(False,) * 5, pulses=0):
+def _status(t_s, ticks, received, contact=(False,) * 5, pulses=0, onsets=0):
     return {"t_ns": int(t_s * 1e9), "mode": "active", "reason": "none", "loop": {"ticks": ticks},
-            "commands": {"received": received}, "hand": {"forces_n": [0.5] * 6, "contact": list(contact)},
+            "commands": {"received": received},
+            "hand": {"forces_n": [0.5] * 6, "contact": list(contact), "contact_onsets": onsets},
             "latency": {}, "vibration_pulses": pulses}
 
 
@@ -269,13 +270,14 @@ def test_live_view_events_are_contacts_and_vibration_events_by_their_true_names(
     view = LiveView()
     assert view.observe(_status(1.0, 0, 0), {"vibration_pulses": 0}, 1.0) == []
     # the follower's status: index and thumb touch, two vibration events sent; the glove played one so far
-    f = _status(1.5, 0, 0, contact=(False, False, False, True, True), pulses=2)
+    f = _status(1.5, 0, 0, contact=(False, False, False, True, True), pulses=2, onsets=3)
     assert view.observe(f, {"vibration_pulses": 1}, 1.5) == [
         "contact on the follower: index, thumb",
+        "3 contact onset(s) on the follower (total 3)",
         "2 vibration event(s) sent by the follower (total 2)",
         "1 vibration pulse(s) played on the glove (total 1)"]
     assert view.observe(f, {"vibration_pulses": 1}, 1.6) == []  # the same status again: no repeated events
-    assert view.observe(_status(2.0, 0, 0, pulses=2), {"vibration_pulses": 2}, 2.0) == [
+    assert view.observe(_status(2.0, 0, 0, pulses=2, onsets=3), {"vibration_pulses": 2}, 2.0) == [
         "no contact on the follower", "1 vibration pulse(s) played on the glove (total 2)"]
     assert view.events[-1] == "2.0 s: 1 vibration pulse(s) played on the glove (total 2)"
     line = view.line(f, {"vibration_pulses": 2}, 2.5)

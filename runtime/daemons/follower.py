@@ -201,6 +201,7 @@ class FollowerDaemon(FollowerBase):
                      if r is not None else [False] * 5, "identified": bool(r.identified) if r is not None else False,
                      "F_r": finite_or_none(r.F_r) if r is not None else None,
                      "K_r": finite_or_none(r.K_r) if r is not None else None,
+                     "contact_onsets": self.pipeline.contact.onsets,
                      "errors": self.hand_errors, "error": self.error, "faults": dict(self.hand.faults)},
             "vibration_pulses": self.pulses,
             "latency": self._latency_status(),

@@ -62,6 +62,8 @@ class MasterDaemon(MasterBase):
         self._vib_seen: tuple[int, ...] | None = None
         self.pulses = 0
         self.glove_writes = 0
+        self._glove_stamp: int | None = None
+        self._target = None
         self.glove_errors = 0
         self.glove_to_applied = Recent(256)
         self.contact_to_vibration = Recent(64)
@@ -133,8 +135,12 @@ class MasterDaemon(MasterBase):
         except DeviceError as exc:
             self._glove_failed(str(exc))
             return
-        target = self.mapper.update(g.flexion)
-        self.cmd_out.send(wire.HandCommandMsg(positions=target, mode=self.control_mode, source_ns=g.stamp_ns))
+        if g.stamp_ns != self._glove_stamp or self._target is None:
+            # a new glove sample: the mapper's sliding window holds distinct samples only (a 60 Hz glove read
+            # by a 200 Hz task repeats each one ~3 times); the command still goes out every period
+            self._glove_stamp = g.stamp_ns
+            self._target = self.mapper.update(g.flexion)
+        self.cmd_out.send(wire.HandCommandMsg(positions=self._target, mode=self.control_mode, source_ns=g.stamp_ns))
         self._work_done()
 
     # ------------------------------------------------------------------ reading

@@ -6,7 +6,8 @@ one line per event, so logs stay readable. Rates are computed from counter delta
 Events come from what the daemons' status events really hold: the follower's ``hand.contact`` (which fingers
 touch now; sampled at ``status_hz``, so a touch shorter than one status period can be missed) and
 ``vibration_pulses`` (vibration events it sent: one per finger contact onset that triggered one), the master's
-``vibration_pulses`` (pulses played on the glove). The follower's status has no contact-onset counter.
+``vibration_pulses`` (pulses played on the glove), and the follower's ``hand.contact_onsets`` (finger contact
+onsets its detector saw, also those too short for a status sample).
 """
 from __future__ import annotations
 
@@ -53,7 +54,7 @@ class LiveView:
     def __init__(self) -> None:
         self.rates = Rates()
         self.events: list[str] = []
-        self._seen = {"sent": 0, "played": 0}
+        self._seen = {"onsets": 0, "sent": 0, "played": 0}
         self._touching: tuple[str, ...] = ()
 
     def note(self, line: str) -> None:
@@ -70,6 +71,10 @@ class LiveView:
                 new.append(f"contact on the follower: {', '.join(touching)}" if touching
                            else "no contact on the follower")
                 self._touching = touching
+            onsets = (follower.get("hand") or {}).get("contact_onsets") or 0
+            if onsets > self._seen["onsets"]:
+                new.append(f"{onsets - self._seen['onsets']} contact onset(s) on the follower (total {onsets})")
+                self._seen["onsets"] = onsets
             sent = follower.get("vibration_pulses") or 0
             if sent > self._seen["sent"]:
                 new.append(f"{sent - self._seen['sent']} vibration event(s) sent by the follower (total {sent})")
