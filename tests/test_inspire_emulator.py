@@ -240,3 +240,22 @@ def test_kinematic_backend_covers_a_long_gap_exactly_in_one_coarse_step():
     fw.write(R.ANGLE_SET.address, angle_set([0] * 6))
     fw.advance_to(400 * MS)
     assert fw.get(R.ANGLE_ACT) == (750,) * 6 and fw.dropped_steps == 0
+
+
+def test_current_temp_and_error_are_not_modelled_as_documented():
+    """docs/inspire.md: CURRENT is a formula, TEMP a constant, ERROR only what inject_error sets."""
+    obj = VirtualObject(contact_rad=(1.0,) * 5 + (float("nan"),), stiffness_n_per_m=500.0, lever_m=0.08)
+    fw = InspireFirmware(KinematicBackend(obj))
+    fw.advance_to(0)
+    fw.write(R.FORCE_SET.address, angle_set([300] * 6))
+    fw.write(R.ANGLE_SET.address, angle_set([0] * 6))
+    fw.advance_to(1 * MS)
+    assert fw.get(R.CURRENT) == (170,) * 6  # moving, no force yet: 20 + 150
+    fw.advance_to(10_000 * MS)  # 10 s pressing on the object at the 300 g limit
+    forces = np.array(fw.get(R.FORCE_ACT))
+    assert fw.get(R.STATUS)[:5] == (3,) * 5
+    np.testing.assert_array_equal(fw.get(R.CURRENT)[:5], np.rint(20 + 0.5 * forces[:5]))  # at rest: no 150 mA
+    assert fw.get(R.ERROR) == (0,) * 6  # no stall or over-current bit from pressing, however long
+    assert fw.get(R.TEMP) == (32,) * 6  # no thermal model
+    fw.write(R.CURRENT_LIMIT.address, angle_set([100] * 6))
+    assert fw.get(R.CURRENT)[:5] == (100,) * 5 and fw.get(R.ERROR) == (0,) * 6  # capped, not flagged

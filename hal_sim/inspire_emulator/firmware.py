@@ -8,8 +8,11 @@ bank, with serial byte addresses. What must hold (devices.md §2.4, §2.7):
 - A write lands only if every byte it touches belongs to a writable register (otherwise nothing changes and
   the write is refused); ANGLE_SET values of 0xFFFF leave that DOF's target as it was.
 - Each physics step ANGLE_ACT moves toward ANGLE_SET at SPEED_SET (1000 = 1000 counts in 0.8 s) and a
-  closing DOF stops when its fingertip force reaches FORCE_SET; FORCE_ACT, CURRENT, STATUS, ERROR and TEMP
-  are refreshed from the physics (:mod:`.backends`).
+  closing DOF stops when its fingertip force reaches FORCE_SET; ANGLE_ACT, POS_ACT, FORCE_ACT and STATUS
+  come from the physics (:mod:`.backends`). Not modelled: CURRENT is a plausible formula (20 mA, + 150 mA
+  while the DOF moved in the last step, + 0.5 mA per gram of fingertip force, capped at CURRENT_LIMIT), TEMP
+  is the constant :attr:`temperature_c`, ERROR holds only what :meth:`inject_error` set (the emulator never
+  raises stall, over-current or over-temperature by itself).
 - STATUS: 255 never commanded, 3 force reached (wants to close further but FORCE_SET is reached), 2 within
   ``position_tolerance`` counts of the target, 1 closing, 0 opening. CLEAR_ERROR clears every ERROR bit but
   over-temperature while the hand is hot.
@@ -200,7 +203,9 @@ class InspireFirmware:
         left = n - run
         if left:
             if getattr(self.backend, "exact_coarse_steps", False):
-                self.step(left * dt)
+                if left > 1:
+                    self.step((left - 1) * dt)
+                self.step(dt)  # the last step fine: "moving" (CURRENT, settling) describes the last 1 ms
             else:
                 self.dropped_steps += left
                 self.truncated_catchups += 1
