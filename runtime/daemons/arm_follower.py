@@ -145,5 +145,5 @@ class ArmFollowerDaemon(FollowerBase):
         self.mode_since_ns = now
         try:
             self.arm.write(self.arm.safe_command())
-        except Exception:
-            pass
+        except Exception as exc:  # reported, never raised: stopping must reach the session close
+            self._device_problem(self.arm, "safe command at stop", exc)
