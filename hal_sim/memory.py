@@ -65,6 +65,8 @@ class _Recording:
 class MemoryHand(DexterousHand, _Recording):
     """Positions follow commanded positions instantly; forces are whatever was injected."""
 
+    driver = "memory"  # also when built directly, not through create()
+
     class Settings(_Settings):
         safe_mode: Literal["open", "hold", "zero_torque"] = "open"
 
@@ -104,6 +106,8 @@ class MemoryHand(DexterousHand, _Recording):
 class MemoryEmg(EmgSensor):
     """Delivers exactly the samples pushed with :meth:`push` (copied when pushed)."""
 
+    driver = "memory"  # also when built directly, not through create()
+
     class Settings(BaseModel):
         model_config = ConfigDict(extra="forbid")
         channels: int = Field(8, ge=1)
@@ -129,6 +133,8 @@ class MemoryEmg(EmgSensor):
 
 
 class MemoryStylus(HapticStylus, _Recording):
+    driver = "memory"  # also when built directly, not through create()
+
     class Settings(_Settings):
         max_force: float = Field(7.9, gt=0)  # N
 
@@ -147,6 +153,8 @@ class MemoryStylus(HapticStylus, _Recording):
 
 
 class MemoryGlove(DataGlove, _Recording):
+    driver = "memory"  # also when built directly, not through create()
+
     Settings = _Settings
 
     def __init__(self, clock: Clock | None = None, strict: bool = False) -> None:
@@ -164,6 +172,8 @@ class MemoryGlove(DataGlove, _Recording):
 
 class MemoryArm(Arm, _Recording):
     """The end effector sits exactly at the commanded position (an infinitely fast arm)."""
+
+    driver = "memory"  # also when built directly, not through create()
 
     Settings = _Settings
 

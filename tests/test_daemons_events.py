@@ -57,7 +57,7 @@ def test_device_errors_at_shutdown_are_counted_and_reported_not_swallowed():
         transport.close()
         os.close(r), os.close(w)
     problems = [e for e in map(json.loads, lines) if e["event"] == "device_problem"]
-    assert [(e["step"], e["device"]) for e in problems] == [("deactivate", "hand/MemoryHand"), ("finalize", "hand/MemoryHand")]
+    assert [(e["step"], e["device"]) for e in problems] == [("deactivate", "hand/memory"), ("finalize", "hand/memory")]
     assert problems[1]["error"] == "RuntimeError('finalize: port vanished')"
     s = daemon.full_status()
     assert s["device_problems"]["count"] == 2 and s["device_problems"]["newest"] == [

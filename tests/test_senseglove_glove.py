@@ -340,3 +340,17 @@ def test_imu_battery_and_registry(lib, stub, clock):
     assert g.read_imu().tolist() == [0.0, 1.0, 0.0, 0.0]
     assert g.battery_level() == pytest.approx(0.8)
     g.finalize()
+
+
+def test_a_command_held_for_the_next_flush_is_the_glove_own_copy(glove, stub, clock):
+    glove.configure()
+    glove.activate()
+    start = stub.record_count()
+    clock.advance(MS)  # inside the 5 ms rate limit: the levels wait for the next flush
+    returned = glove.write(cmd(0.3))
+    assert stub.records(start, call="send") == []
+    returned.force_feedback[:] = np.nan  # the caller reuses the object write() gave back
+    clock.advance(5 * MS)
+    glove.read()  # a read services the pending haptics
+    sends = stub.records(start, call="send")
+    assert len(sends) == 1 and np.allclose(sends[0].values[:5], 0.3)

@@ -233,7 +233,8 @@ class SenseGlove(DataGlove):
     def _send(self, cmd: GloveCommand) -> None:
         if self._pending_levels is not None:
             self.stats["coalesced"] += 1
-        self._pending_levels = cmd
+        # sent at the next flush: keep our own copy (write() returns ``cmd`` to the caller, who may reuse it)
+        self._pending_levels = GloveCommand(cmd.force_feedback.copy(), dict(cmd.vibration), cmd.squeeze)
         for location, v in cmd.vibration.items():
             for motor in (NOVA2_MOTORS if location == "whole_hand" else (location,)):
                 self._pending_vibration[motor] = v
