@@ -41,7 +41,9 @@ def run_mode(mode: str, obj: str, seconds: float) -> float:
     hand.activate()
     world = hand.world
     n = int(round(seconds / world.timestep))
-    torques = np.array([0.08, 0.08, 0.08, 0.08, 0.1, 0.0])
+    # the fingers close on the object; the thumb is left unloaded (0.1 N·m pushed it ~12 mrad past its stop, so
+    # every read took the HAL's repair path and device_loop timed that instead of a clean read)
+    torques = np.array([0.08, 0.08, 0.08, 0.08, 0.0, 0.0])
     if mode in ("physics", "torque", "device_loop"):
         hand.write(HandCommand(np.zeros(6), torques=torques))
     elif mode == "position":

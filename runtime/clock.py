@@ -68,7 +68,7 @@ class RealClock:
             while now() < deadline_ns:
                 pass
 
-    # Execution time is real CPU time on the real clock.
+    # Execution time on the real clock is CLOCK_MONOTONIC wall time (preemption inside a task counts).
     exec_ns = now_ns
 
 
