@@ -57,8 +57,8 @@ class RtConfig(Section):
     mlockall: bool = Field(False, description="Lock all pages in RAM (needs CAP_IPC_LOCK / LimitMEMLOCK).")
     timer_slack_ns: int = Field(1, ge=0, description="Timer slack of the loop thread in ns; 0 = leave the default.")
     gc: Literal["slack", "disabled", "normal"] = Field(
-        "slack", description='"slack": gc.freeze() and gen-0 collections only in slack time; "disabled": never; '
-                             '"normal": as Python does.')
+        "slack", description='"slack": gc.freeze(), then the generation that is due collected only in slack time '
+                             '(an overrun it causes is counted); "disabled": never; "normal": as Python does.')
 
 
 class DeviceConfig(Section):

@@ -62,6 +62,7 @@ class LoopCounters:
     skipped_periods: int = 0  # base periods skipped by either of the above
     gc_collections: int = 0  # collections run in slack time
     gc_full_collections: int = 0  # of those, collections of generation 1 or 2 (cycles that outlived gen 0)
+    gc_overruns: int = 0  # of the overruns, those a slack-time collection caused (it ran past the deadline)
     start_ns: int = 0
     first_wake_ns: int = 0
     last_wake_ns: int = 0
@@ -288,6 +289,15 @@ class Scheduler:
                         gc.collect(gen)
                         c.gc_collections += 1
                         c.gc_full_collections += gen > 0
+                        after = now()
+                        if after >= deadline:  # the collection itself overran: counted like any overrun
+                            k = (after - deadline) // period + 1
+                            c.overruns += 1
+                            c.gc_overruns += 1
+                            tick_t.overruns += 1
+                            c.skipped_periods += k
+                            index += k
+                            deadline += k * period
 
                 if cycles is not None and c.ticks >= cycles:
                     self.request_stop(f"{cycles} cycles done")
@@ -358,6 +368,7 @@ class Scheduler:
             "skipped_periods": c.skipped_periods,
             "gc_collections": c.gc_collections,
             "gc_full_collections": c.gc_full_collections,
+            "gc_overruns": c.gc_overruns,
             "drift_ppm": self.drift_ppm(),
             "stop_reason": c.stop_reason,
             "tick": self.tick_timing.snapshot(),

@@ -302,3 +302,31 @@ def test_a_scheduler_runs_once():
     with pytest.raises(RuntimeError, match="already run"):
         s.run(cycles=3)
     assert s.counters.ticks == 3
+
+
+def test_a_slack_time_collection_that_runs_past_the_deadline_is_an_overrun(monkeypatch):
+    import gc
+
+    class SlackClock(VirtualClock):
+        virtual = False  # let the scheduler use slack-time GC, on a clock the test controls
+
+    clock = SlackClock()
+    calls = []
+
+    def slow_collect(gen=2):
+        calls.append(gen)
+        clock.advance(1_500_000)  # the collection takes 1.5 ms
+        return 0
+
+    monkeypatch.setattr(gc, "collect", slow_collect)
+    monkeypatch.setattr(gc, "get_count", lambda: (701, 0, 0))
+    s = Scheduler(1000, clock, gc_policy="slack")
+    log = []
+    s.add_task(Recorder("t", log))
+    s.run(cycles=3)
+    wakes = [t for _, t, _ in log]
+    # the setup's collection moves the start to 1.5 ms; each tick's collection then ends 0.5 ms past the next
+    # deadline: an overrun that skips that one period, and the grid (start + k ms) is kept
+    assert wakes == [1_500_000, 3_500_000, 5_500_000]
+    assert s.counters.gc_collections == 3 and s.counters.gc_overruns == 3 and s.counters.overruns == 3
+    assert s.counters.skipped_periods == 3 and calls == [2, 0, 0, 0]  # setup: a full collection

@@ -354,3 +354,25 @@ def test_a_command_held_for_the_next_flush_is_the_glove_own_copy(glove, stub, cl
     glove.read()  # a read services the pending haptics
     sends = stub.records(start, call="send")
     assert len(sends) == 1 and np.allclose(sends[0].values[:5], 0.3)
+
+
+def test_alternating_causes_of_no_pose_still_time_out(glove, stub, clock, monkeypatch):
+    from teleimpedance.drivers.senseglove import binding
+
+    glove.configure()
+    glove.activate()
+    glove.read()
+    shim = glove._shim
+    real = shim.hand_angles
+    flip = [0]
+
+    def flaky(right):  # a flaky link: "not connected", then "no pose yet", then "not connected", ...
+        flip[0] += 1
+        return (binding.ERR_NOT_CONNECTED if flip[0] % 2 else 0, real(right)[1])
+
+    monkeypatch.setattr(shim, "hand_angles", flaky)
+    with pytest.raises(DeviceUnavailable):
+        for _ in range(200):  # 2 s of polls at 10 ms; the timeout is 0.5 s
+            clock.advance(10 * MS)
+            glove.read()
+    assert glove.state == "error" and clock.now_ns() - 1_000 * MS < 1_000 * MS

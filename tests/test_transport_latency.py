@@ -52,6 +52,7 @@ def test_pinger_ignores_other_pingers_and_estimates_one_way():
     for i in range(10):
         t0, t1, t2, t3 = exchange(i * 5_000_000, theta, up=150 * US, hold=300 * US, down=250 * US)
         h = wire.Header(1, wire.MsgType.PONG, 99, i + 1, t2)
+        p.sent(i + 1, t0)
         assert p.on_pong(h, wire.PongMsg(11, i + 1, t0, t1), t3) == 400 * US
         assert p.on_pong(h, wire.PongMsg(12, i + 1, t0, t1), t3) is None
     assert p.pongs == 10 and p.foreign == 10
@@ -97,9 +98,10 @@ def test_summary_in_ms():
 def test_pongs_with_impossible_stamps_change_nothing():
     p = latency.Pinger(source=7)
     header = wire.Header(1, 7, 99, 1, 2_000_000)  # t2
+    for seq, t0 in ((1, 1_000_000), (2, u64 := (1 << 64) - 1), (3, 0), (4, 1_000_000)):
+        p.sent(seq, t0)
     assert p.on_pong(header, wire.PongMsg(7, 1, 1_000_000, 1_500_000), 2_600_000) == 1_100_000
     offset = p.sync.offset_ns
-    u64 = (1 << 64) - 1
     for pong, t2 in [(wire.PongMsg(7, 2, u64, 0), 2_000_000), (wire.PongMsg(7, 3, 0, u64), 2_000_000),
                      (wire.PongMsg(7, 4, 1_000_000, 1_000_000), u64)]:
         assert p.on_pong(wire.Header(1, 7, 99, 2, t2), pong, 3_000_000) is None
@@ -112,3 +114,41 @@ def test_end_to_end_figures_from_impossible_stamps_are_not_recorded():
     assert e.on_state(1, 1_000, u64, 0) is None
     assert e.on_vibration(u64, 2_000, 0) is None
     assert e.implausible == 2 and e.glove_to_applied.count == 0 and e.contact_to_vibration.count == 0
+
+
+def _pong(p, responder, seq, t0, theta, *, note=True):
+    t0, t1, t2, t3 = exchange(t0, theta, up=100 * US, hold=50 * US, down=100 * US)
+    if note:
+        p.sent(seq, t0)
+    return p.on_pong(wire.Header(1, wire.MsgType.PONG, responder, seq, t2), wire.PongMsg(7, seq, t0, t1), t3), t3
+
+
+def test_only_pongs_answering_our_own_pings_count_and_each_only_once():
+    p = latency.Pinger(source=7)
+    assert _pong(p, 40, 1, 1_000_000, 5_000_000, note=False)[0] is None  # we never sent ping 1
+    assert _pong(p, 40, 2, 2_000_000, 5_000_000)[0] == 200 * US
+    t0, t1, t2, t3 = exchange(2_000_000, 5_000_000, up=100 * US, hold=50 * US, down=100 * US)
+    assert p.on_pong(wire.Header(1, wire.MsgType.PONG, 40, 9, t2), wire.PongMsg(7, 2, t0, t1), t3) is None  # replay
+    p.sent(3, 3_000_000)
+    forged = wire.PongMsg(7, 3, 3_000_000 - 50_000_000, 0)  # our seq, but not that ping's send time
+    assert p.on_pong(wire.Header(1, wire.MsgType.PONG, 40, 10, 10), forged, 3_100_000) is None
+    assert p.unsolicited == 3 and p.pongs == 1 and p.sync.offset_ns == 5_000_000
+
+
+def test_offsets_are_kept_per_responder_and_the_peer_chooses_which_one_applies():
+    p = latency.Pinger(source=7)
+    _pong(p, 40, 1, 1_000_000, 5_000_000)    # master A: 5 ms ahead
+    _pong(p, 41, 2, 2_000_000, -9_000_000)   # master B on another PC: 9 ms behind
+    assert p.offset_for(40, 3_000_000) == 5_000_000 and p.offset_for(41, 3_000_000) == -9_000_000
+    p.set_peer(40)
+    assert p.sync.offset_ns == 5_000_000 and p.peer_offset(3_000_000) == 5_000_000  # B's pong did not move A's
+    assert p.offset_for(99, 3_000_000) is None
+
+
+def test_an_offset_expires_when_its_responder_stops_answering():
+    p = latency.Pinger(source=7)
+    _, t3 = _pong(p, 40, 1, 1_000_000, 5_000_000)
+    p.set_peer(40)
+    assert p.peer_offset(t3 + latency.OFFSET_MAX_AGE_NS) == 5_000_000
+    assert p.peer_offset(t3 + latency.OFFSET_MAX_AGE_NS + 1) is None and p.expired == 1
+    assert p.offset_for(40, t3 + latency.OFFSET_MAX_AGE_NS + 2) is None and p.expired == 1  # counted once

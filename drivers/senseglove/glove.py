@@ -187,7 +187,7 @@ class SenseGlove(DataGlove):
         if reason != self._lost_reason:
             self._lost_reason = reason
             self.count_fault(reason, f"{self._name()}: {what}")
-        elif now - self._lost_since > self._timeout:
+        if now - self._lost_since > self._timeout:  # whatever the cause: alternating causes still time out
             err = DeviceUnavailable(f"{self._name()}: " + fatal.format((now - self._lost_since) / 1e9))
             self.fail(str(err))
             raise err

@@ -134,8 +134,12 @@ class DaemonBase(ABC):
             rtt = self.pinger.on_pong(r.header, r.msg, r.recv_ns)
             if rtt is not None:
                 self.rtt_recent.add(rtt)
-                for inlet in self._synced:
-                    inlet.set_offset(self.pinger.sync.offset_ns)
+        offset = self.pinger.peer_offset(now)  # a follower's current master, else the newest responder
+        for inlet in self._synced:
+            if offset is None:
+                inlet.clear_offset()
+            else:
+                inlet.set_offset(offset)
         for ev in self.presence.poll():
             self.note("presence", f"{ev.role} {'appeared' if ev.present else 'disappeared'}", role=ev.role,
                       present=ev.present, t_ns=now)
@@ -161,7 +165,8 @@ class DaemonBase(ABC):
         self.note("device_problem", f"{name}: {step} failed: {exc!r}", t_ns=self.clock(), **entry)
 
     def ping_step(self, now: int, period_s: float) -> None:
-        self.ping_out.send(wire.PingMsg())
+        seq = self.ping_out.send(wire.PingMsg())
+        self.pinger.sent(seq, self.ping_out.last_send_ns)  # only pongs answering this ping will count
 
     def status_step(self, now: int, period_s: float) -> None:
         """Every tick: start a status job when one is due, advance the running one by one piece."""
@@ -243,7 +248,8 @@ class DaemonBase(ABC):
         """``latency`` of the status: the RTT window, pongs, clock offset, then the daemon's own ``windows``."""
         rtt_p50, rtt_p99 = self._window_ms(self.rtt_recent, 50, 99)
         return {"rtt_p50_ms": rtt_p50, "rtt_p99_ms": rtt_p99, "pongs": self.pinger.pongs,
-                "pongs_implausible": self.pinger.implausible,
+                "pongs_implausible": self.pinger.implausible, "pongs_unsolicited": self.pinger.unsolicited,
+                "offset_expired": self.pinger.expired,
                 "offset_ns": self.pinger.sync.offset_ns, **windows}
 
     def _loop_status(self) -> dict:
@@ -325,11 +331,18 @@ class FollowerBase(DaemonBase):
         self._begin_tick(period_s)
         wd = self.wd
         newest = None
+        self._serve_link(now)  # pongs first: an offset measured this tick already judges this tick's commands
+        pinger = self.pinger
         for r in self.cmd_in.poll():
-            self.cmd_age.add(r.age_ns)
-            if wd.offer(r.header.source, r.header.seq, now, r.age_ns):
+            # age on the sending master's own clock offset (0 while unknown: right on one host; across two
+            # hosts the boot-time difference, so nothing from it is fresh before its first pong)
+            offset = pinger.offset_for(r.header.source, now)
+            age = r.recv_ns - (r.header.send_ns - (offset or 0))
+            if offset is not None:  # the age window holds measured ages only (not boot-time differences)
+                self.cmd_age.add(age)
+            if wd.offer(r.header.source, r.header.seq, now, age):
                 newest = r
-        self._serve_link(now)
+        pinger.set_peer(wd.seq.source)
         if newest is not None:
             msg = newest.msg
             self.command = msg

@@ -16,6 +16,14 @@ What must hold:
 - Every histogram is a :class:`~teleimpedance.runtime.timing.TimingStat` (constant memory, safe on the loop).
 - A pong whose round trip is negative or longer than :data:`PLAUSIBLE_AGE_NS` (forged stamps) is counted in
   :attr:`Pinger.implausible` and changes nothing.
+- A pong counts only if it answers a ping this pinger sent (its ``ping_seq`` among the last
+  :data:`SENT_PINGS_KEPT`, with that ping's own send time), once: other pongs are counted in
+  :attr:`Pinger.unsolicited` and change nothing.
+- Offsets are kept per responder (the pong header's ``source``): a second master, or a master restarted on
+  another PC, never moves the offset of the current peer. :meth:`Pinger.offset_for` gives a responder's
+  offset only while its newest pong is at most :data:`OFFSET_MAX_AGE_NS` old; after that the offset is
+  unknown again (counted in :attr:`Pinger.expired`), so two clocks that drift apart while pongs stop cannot
+  make old messages look fresh.
 """
 from __future__ import annotations
 
@@ -28,6 +36,14 @@ from .wire import Header, PongMsg
 
 #: The bound on a plausible message age or round trip (either way, after the clock offset): one hour.
 PLAUSIBLE_AGE_NS = 3600 * 10**9
+#: Our own pings a pong may answer (at 10 Hz, the last 3.2 s).
+SENT_PINGS_KEPT = 32
+#: How far a pong's ``ping_send_ns`` may be from the time we noted when sending that ping (the outlet stamps
+#: the header a few µs after we note it).
+PING_STAMP_TOLERANCE_NS = 5_000_000
+#: A responder's offset is used for at most this long after its newest pong: two quartz clocks 100 ppm apart
+#: drift 3 ms in that time, far inside a command timeout (20 ms by default).
+OFFSET_MAX_AGE_NS = 30 * 10**9
 
 
 class ClockSync:
@@ -64,21 +80,71 @@ class ClockSync:
 
 
 class Pinger:
-    """Turns pongs addressed to ``source`` into RTT, offset and one-way samples."""
+    """Turns pongs that answer our own pings (sent by ``source``) into RTT, offset and one-way samples, per
+    responder.
+
+    ``sync`` is the :class:`ClockSync` of the *peer*: the responder set with :meth:`set_peer` (a follower sets
+    its current command source), else the responder of the newest accepted pong.
+    """
 
     def __init__(self, source: int, window: int = 64, keep: int = 0) -> None:
         self.source = source
-        self.sync = ClockSync(window)
+        self.window = window
+        self.syncs: dict[int, ClockSync] = {}
+        self.last_pong_ns: dict[int, int] = {}
+        self.peer: int | None = None
+        self._newest_responder: int | None = None
+        self._sent: deque[tuple[int, int]] = deque(maxlen=SENT_PINGS_KEPT)  # (seq, send_ns) of our pings
         self.rtt = TimingStat("rtt")
         self.forward = TimingStat("one_way_forward")
         self.backward = TimingStat("one_way_backward")
         self.pongs = 0
         self.foreign = 0  # pongs for other pingers
         self.implausible = 0  # pongs whose stamps give a negative or hour-long round trip
+        self.unsolicited = 0  # pongs to our source that answer no ping we sent (or one already answered)
+        self.expired = 0  # times the peer's offset went unknown because its pongs stopped
         self.keep: deque | None = deque(maxlen=keep) if keep else None  # raw (t0, t1, t2, t3) for reports
+        self._empty = ClockSync(window)
+
+    def sent(self, seq: int, send_ns: int) -> None:
+        """Note one of our pings (its seq and, within a few µs, its header send time)."""
+        if seq:
+            self._sent.append((seq, send_ns))
+
+    def set_peer(self, source: int | None) -> None:
+        self.peer = source
+
+    @property
+    def sync(self) -> ClockSync:
+        source = self.peer if self.peer is not None else self._newest_responder
+        return self.syncs.get(source, self._empty) if source is not None else self._empty
+
+    def offset_for(self, source: int, now_ns: int) -> int | None:
+        """``source``'s clock minus ours, or ``None`` if it never answered or its newest pong is too old."""
+        sync = self.syncs.get(source)
+        if sync is None:
+            return None
+        if now_ns - self.last_pong_ns[source] > OFFSET_MAX_AGE_NS:
+            del self.syncs[source], self.last_pong_ns[source]
+            self.expired += 1
+            return None
+        return sync.offset_ns
+
+    def peer_offset(self, now_ns: int) -> int | None:
+        """The peer's offset (see :attr:`sync`), or ``None`` while unknown or expired."""
+        source = self.peer if self.peer is not None else self._newest_responder
+        return None if source is None else self.offset_for(source, now_ns)
+
+    def _take_sent(self, seq: int, send_ns: int) -> bool:
+        for i, (s, t) in enumerate(self._sent):
+            if s == seq:
+                del self._sent[i]
+                return abs(t - send_ns) <= PING_STAMP_TOLERANCE_NS
+        return False
 
     def on_pong(self, header: Header, pong: PongMsg, t3: int) -> int | None:
-        """Record a pong taken at ``t3``; returns its RTT (ns), or ``None`` if it answers someone else's ping."""
+        """Record a pong taken at ``t3``; returns its RTT (ns), or ``None`` if it is not a valid answer to one
+        of our pings."""
         if pong.ping_source != self.source:
             self.foreign += 1
             return None
@@ -86,8 +152,20 @@ class Pinger:
         if not 0 <= (t3 - t0) - (t2 - t1) <= PLAUSIBLE_AGE_NS:
             self.implausible += 1
             return None
-        rtt, _ = self.sync.add(t0, t1, t2, t3)
-        theta = self.sync.offset_ns
+        if not self._take_sent(pong.ping_seq, t0):
+            self.unsolicited += 1
+            return None
+        responder = header.source
+        sync = self.syncs.get(responder)
+        if sync is None:
+            if len(self.syncs) >= 8:  # bounded: forget the responder heard from longest ago
+                oldest = min(self.last_pong_ns, key=self.last_pong_ns.get)
+                del self.syncs[oldest], self.last_pong_ns[oldest]
+            sync = self.syncs[responder] = ClockSync(self.window)
+        rtt, _ = sync.add(t0, t1, t2, t3)
+        self.last_pong_ns[responder] = t3
+        self._newest_responder = responder
+        theta = sync.offset_ns
         self.pongs += 1
         self.rtt.record(rtt)
         self.forward.record(t1 - t0 - theta)

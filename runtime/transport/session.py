@@ -47,7 +47,7 @@ def new_source_id() -> int:
 class Outlet:
     """A publisher of one stream that numbers and stamps what it sends."""
 
-    __slots__ = ("key", "stream", "_pub", "source", "seq", "_clock", "sent", "failed", "last_error")
+    __slots__ = ("key", "stream", "_pub", "source", "seq", "_clock", "sent", "failed", "last_error", "last_send_ns")
 
     def __init__(self, publisher, key: str, stream: str, source: int, clock: Callable[[], int]) -> None:
         self._pub = publisher
@@ -55,6 +55,7 @@ class Outlet:
         self.stream = stream
         self.source = source
         self.seq = 0
+        self.last_send_ns = 0  # the header stamp of the newest message (e.g. a ping, to match its pong)
         self._clock = clock
         self.sent = 0
         self.failed = 0
@@ -68,7 +69,8 @@ class Outlet:
     def send(self, msg: wire.Message) -> int:
         """Publish ``msg``; returns its seq (0 if zenoh refused it, which is counted)."""
         self.seq += 1
-        payload = wire.encode(msg, source=self.source, seq=self.seq, send_ns=self._clock())
+        self.last_send_ns = self._clock()
+        payload = wire.encode(msg, source=self.source, seq=self.seq, send_ns=self.last_send_ns)
         try:
             self._pub.put(payload)
         except Exception as exc:  # session closing, link gone: counted, never raised into the loop
@@ -102,6 +104,11 @@ class Inlet:
         self._clock = clock
         self.adopt_new_source = True
 
+    def clear_offset(self) -> None:
+        """The sender's offset is unknown again (its pongs stopped): no age-based drops until it is re-measured."""
+        self.offset_ns = 0
+        self.offset_known = False
+
     def set_offset(self, offset_ns: int) -> None:
         """The sender's clock minus ours, from a ping exchange: ages are meaningful from now on."""
         self.offset_ns = offset_ns
@@ -129,8 +136,8 @@ class Inlet:
                 continue
             header, msg = got
             age = now - (header.send_ns - self.offset_ns)
-            limit = self.max_age_ns
-            if limit is not None and self.offset_known and not -limit <= age <= limit:
+            max_age = self.max_age_ns
+            if max_age is not None and self.offset_known and not -max_age <= age <= max_age:
                 self.decoder.reject("age", f"send_ns {header.send_ns} is {age / 1e9:.3g} s from our clock")
                 continue
             order = self.seq.classify(header.source, header.seq, self.adopt_new_source)
