@@ -87,8 +87,9 @@ def test_sigkill_master_makes_follower_safe_and_restart_resumes(tmp_path, master
             # the first tick past the timeout: the tick before it was within it
             assert safe["previous_tick_ns"] - last <= timeout < safe["t_ns"] - last, safe
             # the token went too and is reported, but does not make the follower safe here (nor change its reason)
+            # (a status from between the token's loss and the trip may still say active: look after the trip)
             status = follower.wait_for(lambda e: e.get("event") == "status" and not e["master_present"],
-                                       timeout=10, start=n)
+                                       timeout=10, start=follower.events.index(safe) + 1)
             assert status["mode"] == "safe" and status["reason"] == "stale"
 
         # A new master process (new source id, seq from 1) takes over once the old one timed out.
