@@ -417,17 +417,14 @@ def print_report(report: GraspReport, console) -> None:
 
 
 def run(args) -> int:
+    from .cli import checked_settings
     from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
-    console = Console(stderr=True)
-    settings = settings_from_args(args)
-    try:
-        settings.check()
-    except ValueError as exc:
-        console.print(f"[red]{exc}[/red]")
-        return 2
+    console, settings = checked_settings(args, settings_from_args, "grasp")
+    if settings is None:
+        return 2  # bad usage
     columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("trials"), TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*columns, console=console, transient=True) as bar:

@@ -39,6 +39,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from .grasp import MODES  # the grasp experiment's three control modes
+
 if TYPE_CHECKING:
     import numpy as np
 
@@ -56,7 +58,6 @@ EXAMPLES = [
     "teleimpedance experiment hil --modes position adaptive --turnaround 0.004   # the real hand's reply delay",
 ]
 
-MODES: tuple[str, ...] = ("position", "fixed", "adaptive")
 PATHS: tuple[str, ...] = ("hil", "direct", "direct_flp")
 PATH_LABELS = {
     "hil": "HIL: serial driver + emulator (force-limited position, real clock)",
@@ -562,16 +563,13 @@ def settings_from_args(args) -> Settings:
 
 
 def run(args) -> int:
+    from .cli import checked_settings
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    console = Console(stderr=True)
-    settings = settings_from_args(args)
-    try:
-        settings.check()
-    except ValueError as exc:
-        console.print(f"[red]teleimpedance experiment hil: {exc}[/red]")
-        return 2
+    console, settings = checked_settings(args, settings_from_args, "hil")
+    if settings is None:
+        return 2  # bad usage
     columns = (TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("grasps"), TimeElapsedColumn())
     try:

@@ -449,17 +449,14 @@ def settings_from_args(args) -> Settings:
 
 
 def run(args) -> int:
+    from .cli import checked_settings
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
-    console = Console(stderr=True)
-    settings = settings_from_args(args)
-    try:
-        settings.check()
-    except ValueError as exc:
-        console.print(f"[red]{exc}[/red]")
-        return 2
+    console, settings = checked_settings(args, settings_from_args, "teleimpedance")
+    if settings is None:
+        return 2  # bad usage
     columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
                TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"), TimeElapsedColumn())
     with Progress(*columns, console=console, auto_refresh=False, transient=True) as bar:
