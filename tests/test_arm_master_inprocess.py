@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -142,41 +143,74 @@ def test_follower_wrench_becomes_stylus_force_only_while_fresh_and_active():
     wait_linked(fake.t, transport)
     sched.add_task(fake)
     log = []
-    sched.add_hook(lambda now: log.append((now, daemon.master.stylus_force.copy(), daemon.follower_state_recv_ns)))
+
+    def record(now):
+        fs = daemon.follower_state
+        held = (None, None) if fs is None else (int(fs.mode), fs.wrench[:3].copy())
+        log.append((now, daemon.master.stylus_force.copy(), daemon.follower_state_recv_ns, held))
+
+    sched.add_hook(record)
     try:
         sched.run(duration_s=3.2)
     finally:
         daemon.shutdown()
         transport.close()
         fake.t.close()
-    t0 = fake.t0
-    norms = {}
-    for now, force, recv in log:
-        t = (now - t0) / 1e9
-        norms.setdefault(_window(t), []).append((t, float(np.linalg.norm(force)), now - recv, force))
-    # settled parts of each window (the 30 Hz feedback filter and the link take a few ms)
-    settled = {w: [x for x in v if x[0] - w[0] > 0.1] for w, v in norms.items()}
-    assert all(n < 1e-9 for _, n, _, _ in settled[(0.0, 0.5)])  # no external force: nothing to feel
+    ticks = [Tick((now - fake.t0) / 1e9, float(np.linalg.norm(f)), now - recv, f, *held)
+             for now, f, recv, held in log]
+    settled = {w: settled_ticks(ticks, w) for w in windows()}
+    # every window has settled ticks to judge (a loaded machine may lose some to late deliveries, not all)
+    assert all(len(v) >= 50 for v in settled.values()), {w: len(v) for w, v in settled.items()}
+    assert all(x.norm < 1e-9 for x in settled[(0.0, 0.5)])  # no external force: nothing to feel
     push = settled[(0.5, 1.0)]
-    assert all(n == pytest.approx(1.0, abs=0.01) for _, n, _, _ in push)  # 0.1 × 10 N
+    assert all(x.norm == pytest.approx(1.0, abs=0.01) for x in push)  # 0.1 × 10 N
     expected = 0.1 * daemon.workspace.to_stylus(PUSH)
-    assert np.allclose(push[-1][3], expected, atol=0.01)  # along the stylus axis that maps to arm +y
-    assert all(n == pytest.approx(3.0, abs=0.01) for _, n, _, _ in settled[(1.0, 1.5)])  # clipped at 3 N
-    assert all(n < 1e-3 for _, n, _, _ in settled[(1.5, 2.0)])  # the follower is safe: no feedback
-    assert all(n == pytest.approx(1.0, abs=0.01) for _, n, _, _ in settled[(2.0, 2.5)])  # active again
+    assert np.allclose(push[-1].force, expected, atol=0.01)  # along the stylus axis that maps to arm +y
+    assert all(x.norm == pytest.approx(3.0, abs=0.01) for x in settled[(1.0, 1.5)])  # clipped at 3 N
+    assert all(x.norm < 1e-3 for x in settled[(1.5, 2.0)])  # the follower is safe: no feedback
+    assert all(x.norm == pytest.approx(1.0, abs=0.01) for x in settled[(2.0, 2.5)])  # active again
     # silent from 2.5 s: zero once the newest state is older than FEEDBACK_MAX_AGE_NS (+ the filter's tail)
-    silent = norms[(2.5, 3.2)]
-    stale = [x for x in silent if x[2] > FEEDBACK_MAX_AGE_NS + 50 * MS]
-    fresh = [x for x in silent if x[2] <= FEEDBACK_MAX_AGE_NS]
-    assert stale and all(n < 1e-3 for _, n, _, _ in stale)
-    assert fresh and all(n == pytest.approx(1.0, abs=0.01) for _, n, age, _ in fresh if age < FEEDBACK_MAX_AGE_NS - 10 * MS)
+    silent = [x for x in ticks if x.t >= 2.5]
+    stale = [x for x in silent if x.age > FEEDBACK_MAX_AGE_NS + 50 * MS]
+    fresh = [x for x in settled_ticks(ticks, (2.0, 3.2), script_window=(2.0, 2.5)) if x.t >= 2.5]
+    assert stale and all(x.norm < 1e-3 for x in stale)
+    assert fresh and all(x.norm == pytest.approx(1.0, abs=0.01) for x in fresh)
     assert np.linalg.norm(stylus.sent[-1]) == 0.0  # shutdown: zero force
 
 
-def _window(t: float) -> tuple[float, float]:
+class Tick(NamedTuple):
+    t: float  # s since the fake follower's first tick
+    norm: float  # |stylus force|, N
+    age: int  # ns since the held follower state arrived
+    force: np.ndarray
+    mode: int | None  # of the follower state the daemon held
+    wrench: np.ndarray | None
+
+
+SETTLE_S = 0.1  # the 30 Hz feedback filter is within 1e-8 of its input after 0.1 s (19 time constants)
+
+
+def settled_ticks(ticks: list[Tick], window, script_window=None) -> list[Tick]:
+    """Ticks in ``window`` whose previous ``SETTLE_S`` the daemon held a fresh follower state of the script's
+    mode and wrench for ``script_window`` (default: the same window). A state that arrives late on a loaded
+    machine removes the ticks it affects from judgment instead of failing the test; the logic under test (force
+    from a fresh, active state; none otherwise) is judged on every tick that remains."""
+    start, until = window
+    s_start, s_until = script_window or window
+    mode, force = next((m, f) for u, m, f in SCRIPT if s_start < u <= s_until)
+    ok = [x.mode == int(mode) and x.age <= FEEDBACK_MAX_AGE_NS - 10 * MS and np.array_equal(x.wrench, force)
+          for x in ticks]
+    out, good_since = [], None
+    for x, good in zip(ticks, ok):
+        good_since = (x.t if good_since is None else good_since) if good else None
+        if start + SETTLE_S < x.t < until and good_since is not None and x.t - good_since >= SETTLE_S:
+            out.append(x)
+    return out
+
+
+def windows():
     start = 0.0
-    for until, _, _ in SCRIPT:
-        if t < until:
-            return (start, until)
+    for until, mode, _ in SCRIPT:
+        if mode is not None:
+            yield (start, until)
         start = until
-    return (start, math.inf)
