@@ -177,7 +177,7 @@ class FakeFollower:
         self.t0 = None
         self.onset_ns = None
         self.got = []
-        self.statuses = []  # (recv_ns, StatusMsg)
+        self.statuses = []  # (send_ns, StatusMsg): send stamps, on this process's clock
 
     def step(self, now, period_s):
         if self.t0 is None:
@@ -194,7 +194,7 @@ class FakeFollower:
                                           vib_amplitude=np.full(8, 0.6), vib_duration=np.full(8, 0.05),
                                           vib_onset_ns=tuple(onset)))
         self.got += [r for r in self.cmds.poll(limit=512)]
-        self.statuses += [(r.recv_ns, r.msg) for r in self.status_in.poll()]
+        self.statuses += [(r.header.send_ns, r.msg) for r in self.status_in.poll()]
 
 
 def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands():
@@ -272,7 +272,7 @@ def test_a_failing_glove_stops_the_commands():
 
         def step(self, now, period_s):
             if t_fail["at"] is None and len(fake.got) >= 40:
-                t_fail["at"] = now
+                t_fail["at"], t_fail["sent"] = now, daemon.cmd_out.sent
 
     sched.add_task(Unplug())
     try:
@@ -283,9 +283,11 @@ def test_a_failing_glove_stops_the_commands():
         fake.t.close()
     assert daemon.mode == "error" and "unplugged" in daemon.error and daemon.glove_errors == 1
     assert glove.faults["device_error"] == 1
-    sent_after = [r for r in fake.got if r.recv_ns > t_fail["at"] + 20 * MS]
-    assert sent_after == []  # no command left after the failure: the follower's watchdog takes over
-    assert 40 <= len(fake.got) <= 45
+    # no command left after the failure (the follower's watchdog takes over); judged on the send stamps and the
+    # outlet's count, not on arrival times, which a loaded machine stretches
+    assert daemon.cmd_out.sent == t_fail["sent"]
+    assert [r for r in fake.got if r.header.send_ns > t_fail["at"]] == []
+    assert 40 <= len(fake.got) <= t_fail["sent"]
     # the status message's mode (protocol.md, status): 0 running before the failure, 1 error after it
     before = [m.mode for t, m in fake.statuses if t < t_fail["at"]]
     after = [m.mode for t, m in fake.statuses if t > t_fail["at"] + 30 * MS]
