@@ -33,7 +33,7 @@ def test_ring_memory_layout_byte_by_byte():
         ring.write(np.array([10, 20, 30], np.int64), rows(0, 3))
         raw = bytes(ring.shm.buf[: 256 + 8 * 8 + 8 * 8])
         assert raw[0:4] == b"MYOR"
-        assert raw[4:6] == b"\x01\x00" and raw[6:8] == b"\x08\x00" and raw[8:12] == b"\x08\x00\x00\x00"
+        assert raw[4:6] == b"\x02\x00" and raw[6:8] == b"\x08\x00" and raw[8:12] == b"\x08\x00\x00\x00"
         assert raw[16:24] == (3).to_bytes(8, "little")  # write_count
         assert raw[104:108] == (-1).to_bytes(4, "little", signed=True)  # battery unknown
         assert raw[256:264] == (10).to_bytes(8, "little") and raw[272:280] == (30).to_bytes(8, "little")
@@ -45,6 +45,28 @@ def test_ring_memory_layout_byte_by_byte():
         raw = bytes(ring.shm.buf[:256])
         assert raw[32:40] == bytes([0x02, 0x01, 0, 0, 0, 0, 0, 0])
         assert raw[128:131] == "é!".encode() and raw[131] == 0
+        assert raw[120:124] == (2).to_bytes(4, "little")  # error_seq: one rewrite, even again
+    finally:
+        ring.close()
+
+
+def test_the_error_text_is_read_whole_or_not_at_all():
+    """A host frozen mid-rewrite (error_seq odd) must not hand the reader an empty or torn message."""
+    ring = EmgRing.create(capacity=8)
+    try:
+        reader = EmgRing(ring.shm, owner=False)
+        assert reader.last_error() is None
+        ring.set_error("connection failed: no MYO")
+        ring.set_error("connection failed: no MYO")  # unchanged: not rewritten, no window for a reader
+        assert int(ring.header["error_seq"]) == 2
+        assert reader.status()["last_error"] == "connection failed: no MYO"
+        ring.header["error_seq"] = 3  # the producer stopped between the odd mark and the copy
+        ring._error[:] = 0
+        assert reader.last_error(attempts=5) == "(the host's error text kept changing while it was read)"
+        ring._error[:5] = np.frombuffer(b"other", np.uint8)
+        ring.header["error_seq"] = 4
+        assert reader.last_error() == "other"
+        del reader
     finally:
         ring.close()
 

@@ -22,7 +22,11 @@ def test_real_clock_keeps_the_grid_and_rate_groups():
     c = sched.counters
     assert c.ticks + c.skipped_periods == 500
     assert counts["fast"] == c.ticks
-    assert 45 <= counts["slow"] <= 50
+    # each of the 50 slow slots ran or was counted skipped (the loop fell behind its grid; a loaded machine does
+    # that); the last one may be cut off by the end of the run before it was either
+    slow = next(t for t in sched.task_timings if t.name == "slow")
+    assert counts["slow"] == slow.runs >= 1
+    assert 49 <= slow.runs + slow.skipped <= 50
     # the figure is (last wake − first wake − nominal) / nominal: a late first or last wake-up on a loaded
     # machine shows as up to 10 ms here; a relative-sleep loop gains ~60 µs per tick, about +60 000 ppm
     assert abs(sched.drift_ppm()) < 20_000

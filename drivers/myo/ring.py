@@ -3,7 +3,7 @@
 The device host (producer) writes samples and status; the control process (consumer) reads them without
 blocking and without a lock. Memory layout (all little-endian, offsets in bytes; documented in docs/emg.md)::
 
-    0    u32  magic 0x524F594D ("MYOR")     4    u16  layout version (1)    6   u16  channels
+    0    u32  magic 0x524F594D ("MYOR")     4    u16  layout version (2)    6   u16  channels
     8    u32  capacity (slots, power of 2)   12   u32  host state (HostState)
     16   u64  write_count: samples ever published; written LAST, after the slot data
     24   i64  heartbeat_ns: host CLOCK_MONOTONIC at its last loop turn
@@ -11,7 +11,7 @@ blocking and without a lock. Memory layout (all little-endian, offsets in bytes;
     56   u64  failed_connects          64  u64  disconnects              72  u64  imu_samples
     80   u64  buffer_overflow          88  u64  long_gaps                96  u64  stalls
     104  i32  battery percent (-1 unknown)   108  u32  stop_requested (written by the consumer only)
-    112  u16 x 4  firmware major, minor, patch, hardware_rev
+    112  u16 x 4  firmware major, minor, patch, hardware_rev   120  u32  error_seq (odd while the text changes)
     128  128 B  last error, UTF-8, NUL padded
     256  i64[capacity]  stamps_ns
     256 + 8 * capacity  int8[capacity][channels]  samples
@@ -20,7 +20,9 @@ Rules that make it lock-free: every field has exactly one writer; the producer f
 ``write_count .. write_count + n - 1`` (mod capacity) and only then stores the new ``write_count`` with one
 aligned 8-byte store; the consumer loads ``write_count``, copies the slots it has not read, then loads
 ``write_count`` again and discards whatever the producer may have overwritten meanwhile (counted as
-``overrun``). Ordering relies on the producer's data stores becoming visible before its counter store, which
+``overrun``). The error text is guarded by ``error_seq`` (a sequence lock): the producer makes it odd, rewrites
+the text, makes it even; the consumer copies the text between two equal even reads, so it never sees a torn or
+half-cleared message. Ordering relies on the producer's data stores becoming visible before its counter store, which
 x86-64 (TSO) guarantees; on weakly ordered CPUs the re-check still bounds the damage to the samples it counts.
 """
 from __future__ import annotations
@@ -32,17 +34,17 @@ from multiprocessing import shared_memory
 import numpy as np
 
 MAGIC = 0x524F594D
-VERSION = 1
+VERSION = 2
 HEADER_SIZE = 256
 ERROR_OFFSET, ERROR_SIZE = 128, 128
 
 HEADER = np.dtype({
     "names": ["magic", "version", "channels", "capacity", "host_state", "write_count", "heartbeat_ns",
               "dropped_notifications", "corrupt_notifications", "connects", "failed_connects", "disconnects",
-              "imu_samples", "buffer_overflow", "long_gaps", "stalls", "battery", "stop_requested", "firmware"],
+              "imu_samples", "buffer_overflow", "long_gaps", "stalls", "battery", "stop_requested", "firmware", "error_seq"],
     "formats": ["<u4", "<u2", "<u2", "<u4", "<u4", "<u8", "<i8", "<u8", "<u8", "<u8", "<u8", "<u8", "<u8",
-                "<u8", "<u8", "<u8", "<i4", "<u4", ("<u2", (4,))],
-    "offsets": [0, 4, 6, 8, 12, 16, 24, 32, 40, 48, 56, 64, 72, 80, 88, 96, 104, 108, 112],
+                "<u8", "<u8", "<u8", "<i4", "<u4", ("<u2", (4,)), "<u4"],
+    "offsets": [0, 4, 6, 8, 12, 16, 24, 32, 40, 48, 56, 64, 72, 80, 88, 96, 104, 108, 112, 120],
     "itemsize": HEADER_SIZE,
 })
 
@@ -167,9 +169,30 @@ class EmgRing:
         self.header["heartbeat_ns"] = now_ns
 
     def set_error(self, message: str) -> None:
+        """Replace the error text (no-op if unchanged), under ``error_seq`` so a reader never sees it torn."""
         raw = message.encode("utf-8", "replace")[: ERROR_SIZE - 1]
-        self._error[:] = 0
-        self._error[: len(raw)] = np.frombuffer(raw, dtype=np.uint8)
+        text = np.zeros(ERROR_SIZE, np.uint8)
+        text[: len(raw)] = np.frombuffer(raw, dtype=np.uint8)
+        if np.array_equal(text, self._error):
+            return
+        seq = int(self.header["error_seq"])
+        self.header["error_seq"] = seq + 1  # odd: being rewritten
+        self._error[:] = text
+        self.header["error_seq"] = seq + 2
+
+    def last_error(self, attempts: int = 100) -> str | None:
+        """The host's last error text, copied between two equal even ``error_seq`` reads (None if none).
+
+        The producer holds the sequence odd only for one 128-byte copy, so a retry almost never repeats; after
+        ``attempts`` changing reads (a host rewriting it without pause) the text is reported as unreadable."""
+        for _ in range(attempts):
+            before = int(self.header["error_seq"])
+            if before % 2:
+                continue
+            raw = bytes(self._error)
+            if int(self.header["error_seq"]) == before:
+                return raw.split(b"\0", 1)[0].decode("utf-8", "replace") or None
+        return "(the host's error text kept changing while it was read)"
 
     # ----------------------------------------------------------- consumer
     def read_new(self) -> tuple[np.ndarray, np.ndarray, int]:
@@ -208,14 +231,13 @@ class EmgRing:
         """A snapshot of the host's status fields (for reports; not for the 1 kHz path)."""
         h = self.header
         out = {name: int(h[name]) for name in STAT_FIELDS}
-        raw = bytes(self._error).split(b"\0", 1)[0]
         out.update(
             host_state=HostState(int(h["host_state"])).name.lower(),
             write_count=int(self._write_count[0]),
             heartbeat_ns=int(h["heartbeat_ns"]),
             battery_percent=None if int(h["battery"]) < 0 else int(h["battery"]),
             firmware=tuple(int(v) for v in h["firmware"]),
-            last_error=raw.decode("utf-8", "replace") or None,
+            last_error=self.last_error(),
             overrun=self.overrun,
         )
         return out
