@@ -166,9 +166,12 @@ def test_can_repeated_timeouts_fail_and_run_the_safe_action(can_rig):
     hand.activate()
     run(r, 0.3, HandCommand(hand.limits.upper * 0.5))
     r.faults.drop = 100_000
-    with pytest.raises(DeviceUnavailable):
+    t0 = r.clock.now_ns()
+    with pytest.raises(DeviceUnavailable, match="6 consecutive failed attempts"):
         run(r, 1.0)
-    assert hand.state == "error"
+    # 6 polls that each saw frames time out (3 attempts of 15 ms per transaction), not one poll's 6 frames
+    assert (r.clock.now_ns() - t0) / 1e9 == pytest.approx(0.090, abs=0.003)
+    assert hand.state == "error" and hand.faults["timeout"] > 6  # every frame's timeout is still counted
     r.endpoint.poll(r.clock.now_ns())
     assert r.fw.get(R.ANGLE_SET) == (1000,) * 6  # the safe "open" command reached the hand unacknowledged
 
@@ -196,6 +199,49 @@ def test_can_reply_shortly_after_its_deadline_is_taken_as_late_without_a_resend(
     assert r.faults.applied == {"slow": 1}
     assert hand.faults["late_reply"] == 1
     assert hand.faults["timeout"] == 0 and hand.faults["retry"] == 0 and hand.faults["unexpected_reply"] == 0
+
+
+def test_can_frames_whose_deadline_passed_during_a_poll_gap_get_a_fresh_window(can_rig):
+    """The process (driver and the emulator with it) is not scheduled for 60 ms with a transaction's frames in
+    flight; after the gap the driver polls before the emulator has run. Its last look finds no reply, so the
+    frames get a fresh window instead of being resent: nothing times out, and no reply is left over to be
+    taken for a resend's (``unexpected_reply``)."""
+    r = can_rig
+    hand = r.hand
+    hand.configure()
+    hand.activate()
+    run(r, 0.1)
+    in_flight = len(hand._engine._inflight)
+    assert in_flight == 6  # one transaction's per-DOF frames, sent by the last poll
+    r.sniffer.frames()
+    r.clock.advance(60 * MS)
+    hand.read()  # the driver runs first after the gap
+    assert hand.faults["poll_gap"] == 1 and r.sniffer.frames() == []  # nothing resent
+    n0 = hand.states_completed
+    run(r, 0.1)
+    assert hand.faults["late_reply"] == in_flight  # taken after their deadline, as their own
+    assert hand.faults["timeout"] == 0 and hand.faults["retry"] == 0 and hand.faults["unexpected_reply"] == 0
+    assert hand.state == "active" and hand.states_completed - n0 >= 10
+
+
+def test_can_frames_timing_out_in_one_poll_count_once_towards_the_failure_limit(can_rig):
+    """Six frames in flight together whose replies are all lost are one observation of silence: with a limit
+    of 2 consecutive failures the hand stays up, each timeout still counted; a silent hand still fails fast."""
+    r = can_rig
+    hand = r.hand
+    hand.max_consecutive_failures = 2
+    hand.configure()
+    hand.activate()
+    run(r, 0.1)
+    r.faults.drop = 6  # the 6 frames of the transaction in flight
+    run(r, 0.1)
+    assert r.faults.applied == {"drop": 6}
+    assert hand.faults["timeout"] == 6 and hand.faults["retry"] == 6 and hand.state == "active"
+    r.faults.drop = 100_000
+    t0 = r.clock.now_ns()
+    with pytest.raises(DeviceUnavailable, match="2 consecutive failed attempts"):
+        run(r, 1.0)
+    assert (r.clock.now_ns() - t0) / 1e9 == pytest.approx(0.030, abs=0.002)  # 2 x (10 ms + 5 ms late window)
 
 
 def test_can_corrupt_fault_waits_for_a_reply_with_data():

@@ -339,6 +339,67 @@ def test_a_silent_attempt_does_not_make_the_retrys_reply_stale():
     assert hand.faults["stale_reply"] == 0 and hand.faults["unexpected_reply"] == 0 and hand.state == "active"
 
 
+def _until_a_request_goes_out(r) -> None:
+    """Tick at 1 kHz until the driver writes its next request (its reply window starts now)."""
+    n = len(r.line.written)
+    while len(r.line.written) == n:
+        r.clock.advance(MS)
+        r.hand.read()
+
+
+def test_a_reply_that_arrived_while_the_driver_was_descheduled_is_taken_not_timed_out():
+    """The driver is not polled for 60 ms (the follower PC descheduled) while the hand answers on time: the first
+    poll after the gap reads the reply sitting in the port before judging the deadline."""
+    r = rig()
+    hand = active(r)
+    run(r, 0.1)
+    _until_a_request_goes_out(r)
+    n_states, n_written = hand.states_completed, len(r.line.written)
+    r.clock.advance(60 * MS)  # past the give-up time (8.25 ms wire + 20 ms + 10 ms late window)
+    hand.read()
+    assert hand.states_completed == n_states + 1 and len(r.line.written) == n_written + 1  # next request only
+    assert hand.faults["late_reply"] == 1
+    assert hand.faults["timeout"] == 0 and hand.faults["retry"] == 0 and hand.faults["poll_gap"] == 0
+
+
+def test_a_deadline_that_passed_during_a_poll_gap_gets_a_fresh_window_not_a_timeout():
+    """The far side was stalled with the driver (a paused VM, an emulator in the same process): after a 60 ms
+    gap the reply is not there yet and comes 11 ms later. The attempt's whole window (38.25 ms) restarts from
+    the first poll after the gap, so the reply is taken, late, and nothing is resent or mistaken."""
+    r = rig()
+    hand = active(r)
+    run(r, 0.1)
+    r.faults.slow, r.faults.slow_s = 1, 0.063  # the next reply crosses the wire 63 + 8.25 ms after its request
+    _until_a_request_goes_out(r)
+    block_read = r.line.written[-1]
+    n_states, n_written = hand.states_completed, len(r.line.written)
+    r.clock.advance(60 * MS)
+    hand.read()
+    assert hand.faults["poll_gap"] == 1 and len(r.line.written) == n_written  # not resent
+    run(r, 0.015)  # the reply arrives 11.25 ms after the gap, inside the fresh window
+    assert r.faults.applied == {"slow": 1}
+    assert hand.states_completed == n_states + 1  # published from the awaited reply
+    assert r.line.written[n_written:] == [block_read]  # then the next cycle's read, after it: no resend
+    assert hand.faults["late_reply"] == 1 and hand.faults["poll_gap"] == 1
+    assert hand.faults["timeout"] == 0 and hand.faults["retry"] == 0
+    assert hand.faults["stale_reply"] == 0 and hand.faults["unexpected_reply"] == 0
+
+
+def test_a_slowly_polled_driver_still_declares_a_silent_hand_unavailable():
+    """Polled at 20 Hz (every poll a gap longer than the late window), each attempt gets one fresh window at
+    most: 6 attempts x 2 polls of 50 ms, then the error state; never an endless postponement."""
+    r = rig()
+    hand = active(r)
+    run(r, 0.1)
+    r.faults.drop = 100_000
+    t0 = r.clock.now_ns()
+    with pytest.raises(DeviceUnavailable, match="consecutive failed attempts"):
+        run(r, 2.0, hz=20)
+    elapsed = (r.clock.now_ns() - t0) / 1e9
+    assert hand.state == "error" and hand.faults["timeout"] == 6 and hand.faults["poll_gap"] == 6
+    assert 0.55 <= elapsed <= 0.65
+
+
 def test_line_noise_before_a_valid_reply_is_counted_with_its_bytes():
     r = rig()
     hand = active(r)

@@ -43,6 +43,7 @@ class _FrameJob:
     deadline: int = 0  # after it, a reply is late (still taken, counted)
     give_up: int = 0  # after it, the frame is resent
     attempts: int = 0
+    rearmed: bool = False  # this attempt's reply window was restarted after a poll gap
 
 
 class CanEngine:
@@ -52,6 +53,12 @@ class CanEngine:
     taken as its own (counted ``late_reply``): the frame has not been resent, so nothing else can answer under
     that id. Only then is the frame resent. Request and reply share the identifier, so a reply later still
     cannot be told from the resent frame's (a limit of the protocol: docs/inspire.md).
+
+    Every poll first drains the bus, so a reply that arrived while the process was descheduled is taken. If
+    the driver was not polled for longer than the late window and a frame's give-up time passed meanwhile
+    with no reply in that last look, the frame is not resent: its reply window (``reply_timeout * 1.5``)
+    starts again from that poll, counted as ``poll_gap``, once per attempt (the other side may have been
+    stalled with the driver; a slowly polled driver gets at most one extra window per attempt).
     """
 
     def __init__(self, bus_factory, hand_id: int, reply_timeout_s: float, max_attempts: int, window: int,
@@ -71,6 +78,7 @@ class CanEngine:
         self._inflight: dict[int, _FrameJob] = {}
         self._result = bytearray()
         self._accepted = True
+        self._polled_at: int | None = None  # the previous poll's time
 
     def open(self) -> None:
         import can
@@ -81,6 +89,7 @@ class CanEngine:
             self.bus = None
             raise LinkDown(str(exc)) from exc
         self.current = None
+        self._polled_at = None
 
     def close(self) -> None:
         self.current = None
@@ -133,6 +142,7 @@ class CanEngine:
         import can
 
         job.attempts += 1
+        job.rearmed = False
         job.deadline = now_ns + self.reply_timeout_ns
         job.give_up = job.deadline + self.late_window_ns
         self.current.attempts = max(self.current.attempts, job.attempts)
@@ -153,6 +163,8 @@ class CanEngine:
 
         if self.bus is None:
             raise LinkDown("bus is not open")
+        gap = 0 if self._polled_at is None else now_ns - self._polled_at
+        self._polled_at = now_ns
         try:
             while (msg := self.bus.recv(timeout=0)) is not None:
                 self._on_message(msg, now_ns)
@@ -160,7 +172,16 @@ class CanEngine:
             raise LinkDown(str(exc)) from exc
         if self.current is None:
             return
-        for job in [j for j in self._inflight.values() if now_ns >= j.give_up]:
+        expired = [j for j in self._inflight.values() if now_ns >= j.give_up]
+        if gap > self.late_window_ns and any(not j.rearmed for j in expired):
+            again = [j for j in expired if not j.rearmed]
+            expired = [j for j in expired if j.rearmed]
+            for job in again:
+                job.rearmed = True
+                job.give_up = now_ns + self.reply_timeout_ns + self.late_window_ns
+            self.listener.count("poll_gap", f"not polled for {gap / 1e6:.1f} ms past {len(again)} frame(s)' "
+                                            "give-up time; they get a fresh reply window")
+        for job in expired:
             self._retry(job, now_ns, "timeout")
             if self.current is None:
                 return

@@ -17,7 +17,11 @@ Faults (counted in :attr:`faults` by reason):
 - a corrupted reply (``corrupted_reply``) or a timeout (``timeout``) is retried (``retry``) up to
   ``max_attempts``; ``max_consecutive_failures`` failed attempts in a row with no good reply in between make
   the hand *fatal*: the next ``read()``/``write()`` puts the device in its error state (safe action runs) and
-  raises :class:`DeviceUnavailable`;
+  raises :class:`DeviceUnavailable`. Attempts that fail in the same poll (the CAN frames in flight together)
+  are one observation of silence and count once towards that limit (each is still counted as a fault), so
+  one late poll cannot exhaust it;
+- a reply deadline that passed while the driver was not polled is not a timeout by itself: the engine takes
+  what has arrived (its last look) and otherwise restarts the attempt's reply window once (``poll_gap``);
 - a vanished port (``port_lost``) is reopened every ``reconnect_interval_s`` (``reconnected``); after a
   reconnect the start-up writes (CLEAR_ERROR, speed and force thresholds, current target) are re-sent. If
   it stays gone for ``reconnect_grace_s`` the hand goes fatal as above; while it is gone ``read()`` returns
@@ -121,6 +125,7 @@ class InspireHand(DexterousHand):
         self._failing = False
         self._fatal: str | None = None
         self._consecutive_failures = 0
+        self._last_failure_ns: int | None = None  # the poll time of the newest failure counted towards it
         self._extra: deque[Transaction] = deque()
         self._cycle: deque[Transaction] = deque()
         self._cycle_ok = True
@@ -253,6 +258,7 @@ class InspireHand(DexterousHand):
         self._link_up = True
         self.count_fault("reconnected", f"{self._name()}: {self.link_name} is back; re-sending start-up writes")
         self._consecutive_failures = 0
+        self._last_failure_ns = None
         self._queue_startup()
         return True
 
@@ -303,6 +309,7 @@ class InspireHand(DexterousHand):
     # --------------------------------------------------------------------------------- engine listener
     def transaction_done(self, txn: Transaction, data: bytes, accepted: bool, now_ns: int) -> None:
         self._consecutive_failures = 0
+        self._last_failure_ns = None
         if txn.kind == "write":
             if accepted:
                 self._acked.update(txn.sets)
@@ -318,7 +325,9 @@ class InspireHand(DexterousHand):
     def attempt_failed(self, txn: Transaction, reason: str, now_ns: int) -> None:
         self.count_fault(reason, f"{self._name()}: {reason} on {txn.kind} at {txn.address} "
                                  f"(attempt {txn.attempts}/{self.max_attempts})")
-        self._consecutive_failures += 1
+        if now_ns != self._last_failure_ns:  # failures seen by one poll count once
+            self._consecutive_failures += 1
+            self._last_failure_ns = now_ns
         if self._consecutive_failures >= self.max_consecutive_failures and self._fatal is None:
             self._fatal = (f"{self._consecutive_failures} consecutive failed attempts "
                            f"(last: {reason}) on {self.link_name}")

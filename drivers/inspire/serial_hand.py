@@ -106,6 +106,12 @@ class SerialEngine:
     - ``sent + wire + reply_timeout``: the deadline. A reply arriving later, but within ``late_window``
       (``reply_timeout / 2``) after it, is still this attempt's (nothing else is in flight): it is taken and
       counted as ``late_reply``. After that the attempt has timed out and is resent.
+    - If the driver was not polled for longer than the late window (the process was descheduled, a VM paused)
+      and finds the give-up time passed, the bytes it reads in that poll are its last look; when they hold no
+      reply the attempt is *not* timed out: its whole reply window (wire time + reply timeout + late window)
+      starts again from that poll, counted as ``poll_gap``, once per attempt. The other side may have been
+      stalled with the driver (the same VM, a USB stack, an emulator thread); a driver that is merely polled
+      slowly gets one extra window per attempt, so a silent hand is still declared at most that much later.
     - After an attempt that got no reply at all, its reply may still come during the next attempt, and a
       serial reply says nothing about which request it answers. The line is paced, so a matching reply that
       has arrived before ``sent + wire`` of the new attempt cannot be the new attempt's: it is discarded and
@@ -134,6 +140,8 @@ class SerialEngine:
         self._earliest = 0
         self._deadline = 0
         self._give_up = 0
+        self._rearmed = False  # this attempt's reply window was restarted after a poll gap
+        self._polled_at: int | None = None  # the previous poll's time
         #: Invalid header-bearing runs seen during this attempt, not yet counted: (bytes, description).
         self._held: list[tuple[int, str]] = []
         self._replies_seen = 0  # matching replies seen during this attempt (taken or discarded)
@@ -148,6 +156,7 @@ class SerialEngine:
         self._out.clear()
         self._held.clear()
         self._owed = 0
+        self._polled_at = None
 
     def close(self) -> None:
         self.current = None
@@ -175,6 +184,7 @@ class SerialEngine:
     def _transmit(self, now_ns: int) -> None:
         self.current.attempts += 1
         self._replies_seen = 0
+        self._rearmed = False
         self._out[:] = self._request
         self._write_some(now_ns)
 
@@ -189,6 +199,8 @@ class SerialEngine:
             self._give_up = self._deadline + self.late_window_ns
 
     def poll(self, now_ns: int) -> None:
+        gap = 0 if self._polled_at is None else now_ns - self._polled_at
+        self._polled_at = now_ns
         if self._out:
             self._write_some(now_ns)
         data = self.transport.read()
@@ -204,7 +216,18 @@ class SerialEngine:
         if self._held and not data and now_ns >= self._earliest:
             self._retry(now_ns, "corrupted_reply")  # the line has gone quiet after a corrupted reply
         elif now_ns >= self._give_up:
-            self._retry(now_ns, "timeout")
+            if gap > self.late_window_ns and not self._rearmed:
+                self._rearm(now_ns, gap)
+            else:
+                self._retry(now_ns, "timeout")
+
+    def _rearm(self, now_ns: int, gap: int) -> None:
+        """The reply window passed while the driver was not polled: judge the attempt again one whole window
+        from now (the late-reply judgement keeps the original deadline)."""
+        self._rearmed = True
+        self._give_up = now_ns + (self._give_up - self._sent_at)
+        self.listener.count("poll_gap", f"not polled for {gap / 1e6:.1f} ms past a reply's give-up time; "
+                                        f"{self.current.kind} at {self.current.address} gets a fresh reply window")
 
     def _discarded(self, reason: str, nbytes: int, what: str) -> None:
         self.discarded_bytes += nbytes
