@@ -36,6 +36,27 @@ def wait_linked(*transports, timeout=10.0) -> None:
     time.sleep(0.2)  # subscriber declarations cross the link
 
 
+class Periodic:
+    """Due on the first tick of each period of a grid that starts at the first call.
+
+    A tick that comes after a stall (the process descheduled for several periods) is due once: the periods it
+    slept through are skipped, as the scheduler skips ticks, never sent in a burst. A fake peer sending on
+    ``(now - t0) % period < 1 ms`` instead would skip the whole period whenever the stall ends at its wrong phase.
+    """
+
+    def __init__(self, period_ns: int) -> None:
+        self.period_ns = period_ns
+        self.next_ns: int | None = None
+
+    def due(self, now: int) -> bool:
+        if self.next_ns is None:
+            self.next_ns = now
+        if now < self.next_ns:
+            return False
+        self.next_ns += ((now - self.next_ns) // self.period_ns + 1) * self.period_ns
+        return True
+
+
 def rig_for(port: int):
     return parse_rig({"rig": {"name": f"fb{port}"},
                       "follower": {"listen": [f"tcp/127.0.0.1:{port}"], "command_timeout_ms": 200.0},
@@ -56,6 +77,7 @@ class FakeMaster:
         self.touch_at, self.fail_at, self.stop_at = touch_at, fail_at, stop_at
         self.last_cmd_ns = None
         self.t0 = None
+        self.sends = Periodic(5 * MS)
         self.touched_ns = None
         self.got_states, self.got_feedback = [], []
 
@@ -63,7 +85,7 @@ class FakeMaster:
         if self.t0 is None:
             self.t0 = now
         t = (now - self.t0) / 1e9
-        if (now - self.t0) % (5 * MS) < MS and (self.stop_at is None or t < self.stop_at):
+        if self.sends.due(now) and (self.stop_at is None or t < self.stop_at):
             self.cmd.send(wire.HandCommandMsg(np.full(6, 0.3), source_ns=now))
             self.last_cmd_ns = now
         if self.touched_ns is None and t >= self.touch_at:
@@ -89,8 +111,8 @@ def run_follower(duration_s, safe_mode="hold", **fake_kw):
     fake = FakeMaster(rig, port, hand, **fake_kw)
     wait_linked(ft, fake.t)
     sched.add_task(fake)
-    sent_log = []
-    sched.add_hook(lambda now: sent_log.append((now, daemon.mode, daemon.sent)))
+    sent_log = []  # per tick that ran: (time, mode, the command written, hand writes so far)
+    sched.add_hook(lambda now: sent_log.append((now, daemon.mode, daemon.sent, len(hand.sent))))
     try:
         sched.run(duration_s=duration_s)
     finally:
@@ -103,9 +125,9 @@ def run_follower(duration_s, safe_mode="hold", **fake_kw):
 
 @pytest.mark.parametrize("safe_mode", ["hold", "open", "zero_torque"])
 def test_stale_commands_latch_the_configured_safe_command_every_tick(safe_mode):
-    daemon, fake, hand = run_follower(0.8, safe_mode=safe_mode, touch_at=10.0, stop_at=0.4)
+    daemon, fake, hand = run_follower(1.0, safe_mode=safe_mode, touch_at=10.0, stop_at=0.4)
     log = daemon.sent_log
-    trip = next(i for i, (_, m, _) in enumerate(log) if i > 0 and m == wire.FollowerMode.SAFE
+    trip = next(i for i, (_, m, _, _) in enumerate(log) if i > 0 and m == wire.FollowerMode.SAFE
                 and log[i - 1][1] == wire.FollowerMode.ACTIVE)
     # command_timeout_ms = 200: the trip is on the first tick after the newest command is 200 ms old, counted
     # from its send time on our clock (the tick before it was not yet; how late the ticks woke up does not matter)
@@ -114,13 +136,17 @@ def test_stale_commands_latch_the_configured_safe_command_every_tick(safe_mode):
     assert log[trip - 1][0] - last <= 200 * MS < log[trip][0] - last
     # the last command was taken promptly (a generous bound: zenoh's own thread can be held on a loaded machine)
     assert daemon.wd.last_recv_ns - fake.last_cmd_ns <= 150 * MS
-    after = [c for _, _, c in log[trip + 1:]]
-    assert len(after) > 100
+    # every tick that ran after the trip wrote the latched safe command, one hand write per tick (the periods a
+    # stalled machine skipped are not ticks); the latch held for the rest of the run, ≥ 0.2 s of it
+    after = [c for _, _, c, _ in log[trip + 1:]]
+    writes = [n for *_, n in log[trip:]]
+    assert np.diff(writes).tolist() == [1] * len(after)
+    assert log[-1][0] - log[trip][0] >= 200 * MS and len(after) >= 20
     expected = {"hold": np.full(6, 0.3), "open": hand.limits.lower, "zero_torque": np.full(6, 0.3)}[safe_mode]
     for c in after:
         assert np.allclose(c.positions, expected, atol=1e-6)
         assert (c.torques is not None and not c.torques.any()) if safe_mode == "zero_torque" else c.torques is None
-    assert all(c is not None for _, m, c in log[trip:]) and daemon.wd.reason == wire.SafeReason.STOPPING
+    assert all(c is not None for _, _, c, _ in log[trip:]) and daemon.wd.reason == wire.SafeReason.STOPPING
 
 
 def test_contact_onset_becomes_one_vibration_event_with_its_onset_time():
@@ -175,6 +201,7 @@ class FakeFollower:
         self.cmds = self.t.inlet("command", "master", capacity=512)
         self.status_in = self.t.inlet("status", "master", capacity=64)
         self.t0 = None
+        self.sends = Periodic(10 * MS)
         self.onset_ns = None
         self.got = []
         self.statuses = []  # (send_ns, StatusMsg): send stamps, on this process's clock
@@ -189,7 +216,7 @@ class FakeFollower:
             if self.onset_ns is None:
                 self.onset_ns = now
             count[0], onset[0] = 6, self.onset_ns
-        if (now - self.t0) % (10 * MS) < MS:
+        if self.sends.due(now):
             self.fb.send(wire.FeedbackMsg(np.array([0.7, 0.1, 0.0, 0.0, 0.2]), vib_count=tuple(count),
                                           vib_amplitude=np.full(8, 0.6), vib_duration=np.full(8, 0.05),
                                           vib_onset_ns=tuple(onset)))
@@ -214,6 +241,11 @@ def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands(
     try:
         sched.run(duration_s=1.0)
         end_ns = time.monotonic_ns()
+        # the commands still in flight when the loop stopped (a stall can hold them in zenoh's threads)
+        give_up = time.monotonic() + 1.0
+        while (not fake.got or fake.got[-1].header.seq < daemon.cmd_out.sent) and time.monotonic() < give_up:
+            fake.got += fake.cmds.poll(limit=512)
+            time.sleep(0.001)
     finally:
         daemon.shutdown()
         mt.close()
@@ -228,8 +260,11 @@ def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands(
     # lies inside the run (no tighter bound: a loaded machine may hold zenoh's threads for a long time)
     assert 0 < daemon.e2e.contact_to_vibration.max <= end_ns - fake.onset_ns
     assert glove.sent[-1].force_feedback.tolist() == [0.0] * 5  # safe command at shutdown
-    # commands: 200 Hz, adaptive mode, positions from the glove mapping, stamped with the glove reading
-    assert len(fake.got) >= 150
+    # commands: one per run of the 200 Hz glove task, whose runs and skipped periods (a stalled machine) cover
+    # its grid over the 1 s run; adaptive mode, positions from the glove mapping, stamped with the glove reading
+    glove_task = next(t for t in sched.task_timings if t.name == "glove")
+    assert daemon.cmd_out.sent == glove_task.runs and 199 <= glove_task.runs + glove_task.skipped <= 201
+    assert glove_task.runs >= 100  # most of the grid ran (a stall skips a few periods, not half of them)
     cmd = fake.got[-1].msg
     assert cmd.mode == wire.ControlMode.ADAPTIVE_IMPEDANCE and cmd.source_ns > 0
     upper = np.array(rig.master.hand_upper_rad)
@@ -237,8 +272,8 @@ def test_master_turns_feedback_into_glove_commands_and_glove_into_hand_commands(
     seqs = [r.header.seq for r in fake.got]
     assert seqs == sorted(set(seqs))  # in order, no duplicates
     # DROP congestion control may lose a sample when the machine stalls the sender's zenoh thread; on loopback
-    # that is rare: at least 95 % of the sequence arrives
-    assert len(seqs) >= 0.95 * (seqs[-1] - seqs[0] + 1)
+    # that is rare: at least 95 % of what the master sent arrives
+    assert len(seqs) >= 0.95 * daemon.cmd_out.sent
 
 
 def test_a_failing_glove_stops_the_commands():

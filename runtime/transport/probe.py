@@ -7,8 +7,12 @@ RTT therefore includes the time the ping waited in the daemon's ring for the nex
 period) — the same wait a command has — while the daemon's own hold time (t2 − t1) is excluded.
 
 What must hold: exactly ``count`` pings are measured after ``warmup`` unmeasured ones; pongs that do not
-arrive within ``timeout_s`` of the last ping count as lost; percentiles are exact (computed from every sample,
-not from a histogram).
+arrive within ``timeout_s`` of the last ping count as lost (a late pong is not lost: it is measured, its RTT
+says how late); percentiles are exact (computed from every sample, not from a histogram). The probe never
+sends faster than ``rate_hz``: send slots it slept through (the probe descheduled for a period or more) are
+skipped and counted (``skipped_slots``), not sent in a burst when it runs again. A burst would overflow the
+responder's ring (``transport.ring_capacity`` samples, oldest dropped) and the tool would report its own
+catch-up as lost pings.
 """
 from __future__ import annotations
 
@@ -85,6 +89,32 @@ def stats_ms(values_ns) -> dict[str, float | int | None]:
             "max": float(a.max()), "mean": float(a.mean()), "min": float(a.min())}
 
 
+class SendSlots:
+    """Absolute send times ``start + k·period``; a slot the sender slept through is skipped, never sent late.
+
+    :meth:`take` is called once the time of :attr:`next_ns` has come: it returns how many slots were skipped
+    (0 normally), counts them in :attr:`skipped`, and moves :attr:`next_ns` to the first slot after ``now``. The
+    caller sends once per call, so a stall of several periods gives one send at once and then the grid again.
+    """
+
+    __slots__ = ("next_ns", "period_ns", "skipped")
+
+    def __init__(self, start_ns: int, period_ns: int) -> None:
+        if period_ns <= 0:
+            raise ValueError("period_ns must be > 0")
+        self.next_ns = int(start_ns)
+        self.period_ns = int(period_ns)
+        self.skipped = 0
+
+    def take(self, now_ns: int) -> int:
+        if now_ns < self.next_ns:
+            raise ValueError(f"slot at {self.next_ns} taken early, at {now_ns}")
+        missed = (now_ns - self.next_ns) // self.period_ns  # slots whose time had fully passed before this one
+        self.skipped += missed
+        self.next_ns += (missed + 1) * self.period_ns
+        return missed
+
+
 def run_probe(
     transport: Transport,
     target: str = "follower",
@@ -95,11 +125,13 @@ def run_probe(
     timeout_s: float = 1.0,
     wait_s: float = 10.0,
     progress: Callable[[int, int], None] | None = None,
+    clock: Callable[[], int] = time.monotonic_ns,
 ) -> dict:
-    """Ping ``target`` ``count`` times at ``rate_hz``; RTT, offset and one-way figures (ms) as a dict."""
+    """Ping ``target`` ``count`` times at ``rate_hz``; RTT, offset and one-way figures (ms) as a dict.
+
+    ``clock`` paces the pings and bounds the waits (the transport's own clock stamps the messages)."""
     if count < 1 or rate_hz <= 0:
         raise ValueError("count must be >= 1 and rate_hz > 0")
-    clock = time.monotonic_ns
     presence = transport.presence()
     ping_out = transport.outlet("ping")
     pong_in = transport.inlet("pong", target, capacity=max(1024, 4 * count))
@@ -117,13 +149,13 @@ def run_probe(
     total = warmup + count
     measured_seqs: list[int] = []
     samples: dict[int, tuple[int, int, int, int]] = {}
-    start = clock() + period
+    slots = SendSlots(clock() + period, period)
     for i in range(total):
-        t_send = start + i * period
-        while (now := clock()) < t_send:  # absolute schedule; poll pongs while waiting
+        while (now := clock()) < slots.next_ns:  # absolute schedule; poll pongs while waiting
             _take(pong_in, transport.source, samples)
-            if t_send - now > 300_000:
+            if slots.next_ns - now > 300_000:
                 time.sleep(0.0001)
+        slots.take(now)
         seq = ping_out.send(PingMsg())
         if i >= warmup and seq:
             measured_seqs.append(seq)
@@ -133,7 +165,9 @@ def run_probe(
     while clock() < end and not all(s in samples for s in measured_seqs):
         _take(pong_in, transport.source, samples)
     measured = [samples[s] for s in measured_seqs if s in samples]
-    return _report(measured, len(measured_seqs), target, transport, rate_hz, warmup)
+    out = _report(measured, len(measured_seqs), target, transport, rate_hz, warmup)
+    out["skipped_slots"] = slots.skipped
+    return out
 
 
 def _take(inlet, source: int, samples: dict) -> None:
