@@ -20,7 +20,7 @@ from teleimpedance.runtime.scheduler import Scheduler
 from teleimpedance.runtime.transport import wire
 from teleimpedance.runtime.transport.config import EndpointConfig
 from teleimpedance.runtime.transport.session import Transport
-from tests.test_daemons_feedback import free_port, wait_linked
+from tests.test_daemons_feedback import Periodic, free_port, wait_linked
 
 MS = 1_000_000
 K_LOW, K_HIGH = 150.0, 1500.0  # [master] arm_stiffness_n_per_m defaults
@@ -112,6 +112,7 @@ class FakeArmFollower:
         self.out = self.t.outlet("arm_state")
         self.script = script  # [(until_s, mode or None = silent, force (3,))]
         self.t0 = None
+        self.sends = Periodic(5 * MS)  # on every 200 Hz period the loop reaches, once after a stall
 
     def at(self, t: float):
         return next(((mode, f) for until, mode, f in self.script if t < until), (None, None))
@@ -120,7 +121,7 @@ class FakeArmFollower:
         if self.t0 is None:
             self.t0 = now
         mode, force = self.at((now - self.t0) / 1e9)
-        if mode is not None and (now - self.t0) % (5 * MS) < MS:
+        if self.sends.due(now) and mode is not None:
             self.out.send(wire.ArmStateMsg(position=np.array([0.45, 0.0, 0.1]), rotation=np.eye(3),
                                            velocity=np.zeros(6), wrench=np.r_[force, 0.0, 0.0, 0.0],
                                            stiffness=np.full(6, 300.0), stamp_ns=now, mode=mode))
