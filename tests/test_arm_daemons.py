@@ -125,6 +125,9 @@ PUSH_N = 10.0  # along the arm's +y
 #: and measured windows of each phase.
 PHASES = {"low": (1.5, 2.0, 4.0), "high": (6.5, 7.0, 9.0)}  # baseline from, push from, push until
 MEASURE_S = 1.0  # the end of each push, averaged (the stiffness follows the EMG noise at a few Hz)
+#: The master's 30 Hz stylus-force filter (α = 0.61 per 5 ms step, more after a longer one) is within 1e-4 of its
+#: input 50 ms after a step change.
+SETTLE_NS = 50 * MS
 
 
 class Operator:
@@ -225,13 +228,21 @@ def test_the_same_push_deflects_the_arm_less_at_higher_co_contraction_end_to_end
     # follower is safe
     statuses = [e for e in master.events[:n_running] if e.get("event") == "status"]
 
-    def stylus_n(lo, hi):
-        sel = [np.linalg.norm(e["stylus_force_n"]) for e in statuses
-               if lo <= (e["t_ns"] - op.zero_ns) / 1e9 < hi]
+    def stylus_n(lo, hi, settled=False):
+        """|stylus force| of the statuses in profile time [lo, hi); ``settled``: only those whose force had come
+        from a fresh state of an active follower for the filter's settle time (a stall that held the states
+        back, or a watchdog trip, zeroes the force for a while: that is the feedback rule working, judged in
+        tests/test_arm_master_inprocess.py, not the push)."""
+        sel = [e for e in statuses if lo <= (e["t_ns"] - op.zero_ns) / 1e9 < hi]
         assert sel, (lo, hi)
-        return sel
+        if settled:
+            sel = [e for e in sel if e["stylus_feedback_since_ns"] is not None
+                   and e["t_ns"] - e["stylus_feedback_since_ns"] >= SETTLE_NS]
+        return [float(np.linalg.norm(e["stylus_force_n"])) for e in sel]
 
     for base_from, push_from, until in PHASES.values():
         assert max(stylus_n(base_from, push_from)) < 0.05
-        assert all(f == pytest.approx(0.1 * PUSH_N, abs=0.2) for f in stylus_n(until - MEASURE_S, until))
+        pushed = stylus_n(until - MEASURE_S, until, settled=True)
+        assert len(pushed) >= 3, pushed  # of the ~10 statuses in the window (status_hz = 10)
+        assert all(f == pytest.approx(0.1 * PUSH_N, abs=0.2) for f in pushed), pushed
     assert np.linalg.norm(after["stylus_force_n"]) < 1e-3

@@ -99,6 +99,48 @@ def test_emg_fallback_keys_are_validated():
         master_daemon(rig)
 
 
+# ------------------------------------------------------------------------------ force feedback
+def test_status_says_since_when_the_stylus_force_came_from_a_fresh_active_follower_state():
+    rig = arm_rig(f"since{free_port()}", [])
+    clock = VirtualClock()
+    daemon, emg, _, transport = master_daemon(rig, clock.now_ns)
+    daemon.attach(Scheduler(1000, clock, name="master"))  # the tasks are stepped by hand below
+
+    def receive(mode):  # the link task took a follower state now
+        daemon.follower_state = wire.ArmStateMsg(
+            position=np.array([0.45, 0.0, 0.1]), rotation=np.eye(3), velocity=np.zeros(6),
+            wrench=np.r_[PUSH, 0.0, 0.0, 0.0], stiffness=np.full(6, 300.0), stamp_ns=clock.now_ns(), mode=mode)
+        daemon.follower_state_recv_ns = clock.now_ns()
+
+    def step(dt_ms):
+        clock.advance(dt_ms * MS)
+        emg.push([clock.now_ns()], [[LEVEL, -LEVEL] * 4])
+        daemon.luo.step(clock.now_ns(), 0.005)
+        daemon.teleimpedance_step(clock.now_ns(), 0.005)
+        return daemon.status()["stylus_feedback_since_ns"], float(np.linalg.norm(daemon.master.stylus_force))
+
+    try:
+        assert step(5) == (None, 0.0)  # no follower state yet
+        receive(ACTIVE)
+        t1 = clock.now_ns()
+        since, norm = step(0)
+        assert since == t1 and norm > 0.5  # the 30 Hz filter's first 5 ms step towards 1 N
+        for _ in range(19):
+            since, norm = step(5)  # held state 5..95 ms old: still fresh
+        assert since == t1 and norm == pytest.approx(1.0, abs=1e-6)
+        assert step(6)[0] is None  # 101 ms old: stale, no force, no "since"
+        receive(ACTIVE)
+        t2 = clock.now_ns()
+        assert step(0)[0] == t2  # fresh again: a new "since", not the old one
+        receive(SAFE)
+        assert step(5)[0] is None  # not active
+        receive(ACTIVE)
+        assert step(5)[0] == clock.now_ns()
+    finally:
+        daemon.shutdown()
+        transport.close()
+
+
 # ------------------------------------------------------------------------------ force feedback, fake follower
 class FakeArmFollower:
     """Publishes ``arm_state`` at 200 Hz: per time window a mode and an external wrench (N, arm frame)."""

@@ -14,7 +14,9 @@ Tasks, in tick order:
     :class:`~teleimpedance.tasks.workspace_mapping.TeleimpedanceMaster`: read the stylus, map its position to
     the arm target and ā to the arm stiffness, publish ``arm_command`` (and ``emg_stiffness`` for recorders),
     write the stylus force from the newest arm wrench (zero when the follower's state is older than
-    ``FEEDBACK_MAX_AGE_NS`` or the follower is not active).
+    ``FEEDBACK_MAX_AGE_NS`` or the follower is not active). The status's ``stylus_feedback_since_ns`` is the
+    master time since which every step took its force from a fresh state of an active follower (``None``: the
+    newest step had none), so a reader can tell a settled force from one still recovering from a gap.
 ``ping`` / ``status``
     as the hand master.
 
@@ -95,6 +97,7 @@ class ArmMasterDaemon(MasterBase):
         self._open_link(self.state_in)
         self.follower_state: wire.ArmStateMsg | None = None
         self.follower_state_recv_ns = 0
+        self.feedback_since_ns: int | None = None  # since when every step's force came from a fresh active state
         self.follower_mode: int | None = None
         self.stylus_errors = 0
         self._stylus_stamp = 0
@@ -126,10 +129,13 @@ class ArmMasterDaemon(MasterBase):
 
     def _feedback(self) -> np.ndarray | None:
         fs = self.follower_state
-        if fs is None or fs.mode != wire.FollowerMode.ACTIVE:
+        now = self.clock()
+        if (fs is None or fs.mode != wire.FollowerMode.ACTIVE
+                or now - self.follower_state_recv_ns > FEEDBACK_MAX_AGE_NS):
+            self.feedback_since_ns = None
             return None
-        if self.clock() - self.follower_state_recv_ns > FEEDBACK_MAX_AGE_NS:
-            return None
+        if self.feedback_since_ns is None:
+            self.feedback_since_ns = now
         return fs.wrench
 
     def teleimpedance_step(self, now: int, period_s: float) -> None:
@@ -162,6 +168,7 @@ class ArmMasterDaemon(MasterBase):
             "command": {"position_m": [round(float(x), 5) for x in cmd.position] if cmd is not None else None,
                         "stiffness": [round(float(x), 3) for x in cmd.stiffness] if cmd is not None else None},
             "stylus_force_n": [round(float(x), 4) for x in self.master.stylus_force],
+            "stylus_feedback_since_ns": self.feedback_since_ns,
             "commands_sent": self.cmd_out.sent, "send_failures": self._send_failures(),
             "arm_states_received": self.state_in.decoder.decoded,
             "follower_applied_seq": fs.cmd_seq if fs else 0,
