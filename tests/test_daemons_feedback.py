@@ -112,14 +112,16 @@ def run_follower(duration_s, safe_mode="hold", **fake_kw):
     wait_linked(ft, fake.t)
     sched.add_task(fake)
     sent_log = []  # per tick that ran: (time, mode, the command written, hand writes so far)
+    stamps = []  # per tick that ran: (time, stamp of the hand reading it took)
     sched.add_hook(lambda now: sent_log.append((now, daemon.mode, daemon.sent, len(hand.sent))))
+    sched.add_hook(lambda now: stamps.append((now, daemon.state.stamp_ns if daemon.state is not None else None)))
     try:
         sched.run(duration_s=duration_s)
     finally:
         daemon.shutdown()
         fake.t.close()
         ft.close()
-    daemon.sent_log = sent_log
+    daemon.sent_log, daemon.stamps = sent_log, stamps
     return daemon, fake, hand
 
 
@@ -158,9 +160,10 @@ def test_contact_onset_becomes_one_vibration_event_with_its_onset_time():
     assert last.vib_count[index_tip] == 1 and sum(last.vib_count) == 1
     assert last.vib_amplitude[index_tip] == pytest.approx(1.0) and last.vib_duration[index_tip] == pytest.approx(0.1)
     onset = last.vib_onset_ns[index_tip]
-    # F_n is a 3-sample mean: 1 N crosses 0.15 N on the first sample after the touch, a few ms later (the
-    # bound is generous: a loaded machine makes the loop skip periods)
-    assert 0 <= onset - fake.touched_ns <= 50 * MS
+    # F_n is a 3-sample mean: 1 N crosses 0.15 N on the first sample after the touch, the hand reading of the
+    # next tick that ran (the touch comes after the hand task in its own tick), however late that tick was
+    first_after = next(stamp for now, stamp in daemon.stamps if now > fake.touched_ns)
+    assert onset == first_after > fake.touched_ns
     # force feedback for the index: (1 − 0.15) / (4 − 0.15); glove order thumb, index, ...
     assert last.force_feedback[1] == pytest.approx((1.0 - 0.15) / 3.85, abs=1e-6)
     assert last.force_feedback[[0, 2, 3, 4]].tolist() == [0.0, 0.0, 0.0, 0.0]
