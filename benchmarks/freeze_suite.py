@@ -6,8 +6,8 @@ machine and fails there. This tool finds such tests: it starts pytest in its own
 group SIGSTOP for ``--stop-ms`` every 0.1–0.5 s (uniformly random), then SIGCONT, until pytest exits.
 
 Every process of the group is frozen together (pytest, daemon subprocesses, device hosts), so the monotonic
-clock runs on while nothing is scheduled. A test that SIGSTOPs a child itself (the MYO hung-host test) is
-continued by the next SIGCONT and cannot pass under this tool; that is the tool's artefact, not a defect.
+clock runs on while nothing is scheduled. Only processes that were running are stopped and continued: a child
+a test has stopped itself (the MYO hung-host test) stays stopped. Linux only (it reads ``/proc``).
 
 Example::
 
@@ -22,6 +22,30 @@ import signal
 import subprocess
 import sys
 import time
+
+
+def running_members(pgid: int) -> list[int]:
+    """The pids of process group ``pgid`` that are not stopped (from ``/proc/<pid>/stat``)."""
+    out = []
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()  # after "pid (comm)": state ppid pgrp ...
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[2]) == pgid and fields[0] not in "Tt":
+            out.append(int(entry.name))
+    return out
+
+
+def signal_all(pids: list[int], sig: int) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,21 +68,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         while proc.poll() is None:
             time.sleep(rng.uniform(*args.gap_s))
-            try:
-                os.killpg(proc.pid, signal.SIGSTOP)
-            except ProcessLookupError:
-                break
+            frozen = running_members(proc.pid)
+            signal_all(frozen, signal.SIGSTOP)
             try:
                 time.sleep(args.stop_ms / 1000)
             finally:
-                os.killpg(proc.pid, signal.SIGCONT)
+                signal_all(frozen, signal.SIGCONT)
             freezes += 1
             frozen_s += args.stop_ms / 1000
     except KeyboardInterrupt:
-        os.killpg(proc.pid, signal.SIGCONT)
         os.killpg(proc.pid, signal.SIGINT)
-    except ProcessLookupError:
-        pass
     code = proc.wait()
     print(f"freeze_suite: {freezes} freezes of {args.stop_ms:g} ms ({frozen_s:.1f} s frozen); pytest exit {code}")
     return code
