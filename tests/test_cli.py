@@ -36,7 +36,8 @@ def test_bench_scheduler_json_is_one_object():
          "0.2", "--load-us", "20", "--json"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)
-    assert data["hz"] == 500 and data["cycles"] > 80
+    # 100 periods in 0.2 s: each ran or was skipped whole (a descheduled machine skips some), none lost
+    assert data["hz"] == 500 and data["cycles"] >= 1 and data["cycles"] + data["skipped_periods"] == 100
     assert data["lateness_us"]["p999"] >= data["lateness_us"]["p50"]
 
 
