@@ -256,18 +256,24 @@ class InspireCanHand(InspireHand):
         default_force_g: int = Field(1000, ge=0, le=1000)
         safe_mode: Literal["open", "hold", "zero_torque"] = "open"
         strict: bool = False
+        tare_forces: bool = Field(False, description="zero FORCE_ACT's unloaded offsets in configure(); the hand "
+                                                     "must be open and touch nothing")
+        tare_samples: int = Field(20, ge=1, description="readings averaged per finger for the tare")
+        tare_max_n: float = Field(0.5, gt=0, description="a finger reading more than this is not tared")
 
     def __init__(self, channel: str, interface: str = "socketcan", hand_id: int = 1, *, bitrate: int | None = None,
                  window: int = 6, reply_timeout_s: float = 0.01, max_attempts: int = 3,
                  max_consecutive_failures: int = 6, reconnect_interval_s: float = 0.1,
                  reconnect_grace_s: float = 2.0, startup_timeout_s: float = 1.0, default_speed: int = 1000,
-                 default_force_g: int = 1000, safe_mode: str = "open", strict: bool = False, clock=None,
+                 default_force_g: int = 1000, safe_mode: str = "open", strict: bool = False, tare_forces: bool = False,
+                 tare_samples: int = 20, tare_max_n: float = 0.5, clock=None,
                  bus_kwargs: dict | None = None) -> None:
         super().__init__(hand_id=hand_id, link_name=f"{interface}:{channel}", reply_timeout_s=reply_timeout_s,
                          max_attempts=max_attempts, max_consecutive_failures=max_consecutive_failures,
                          reconnect_interval_s=reconnect_interval_s, reconnect_grace_s=reconnect_grace_s,
                          startup_timeout_s=startup_timeout_s, default_speed=default_speed,
-                         default_force_g=default_force_g, safe_mode=safe_mode, strict=strict, clock=clock)
+                         default_force_g=default_force_g, safe_mode=safe_mode, strict=strict, tare_forces=tare_forces,
+                         tare_samples=tare_samples, tare_max_n=tare_max_n, clock=clock)
         self.channel = channel
         self.interface = interface
         self.bitrate = bitrate

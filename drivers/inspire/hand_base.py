@@ -31,7 +31,13 @@ Faults (counted in :attr:`faults` by reason):
 - the safe action of ``fail()`` is written straight onto the wire without waiting for an ACK (a hand whose
   replies are lost may still hear it);
 - error bits the hand reports (``hand_error``) are counted on their rising edge and exposed in
-  :attr:`telemetry`; the hand stops the affected motor itself, the daemon decides what to do.
+  :attr:`telemetry`; the hand stops the affected motor itself, the daemon decides what to do;
+- a finger that reads more than ``tare_max_n`` while being tared is not tared (``tare_skipped``).
+
+Force tare (``tare_forces``, off by default; :meth:`tare`): FORCE_ACT reads a few tens of grams unloaded
+(−33…+15 g were seen), close to the 0.15 N contact threshold. A tare averages ``tare_samples`` unloaded readings
+per finger; from then on readings are reported minus that offset and force limits are sent plus it (the hand
+compares its measured force, true + offset, with FORCE_SET), so both are true forces at the HAL boundary.
 """
 from __future__ import annotations
 
@@ -43,7 +49,7 @@ from typing import Callable
 import numpy as np
 
 from teleimpedance.runtime.clock import RealClock
-from teleimpedance.runtime.hal import DeviceUnavailable, DexterousHand, HandCommand, HandState, JointLimits, flags
+from teleimpedance.runtime.hal import DeviceUnavailable, DexterousHand, LifecycleError, HandCommand, HandState, JointLimits, flags
 
 from . import registers as R
 from . import units
@@ -77,6 +83,9 @@ class InspireHand(DexterousHand):
         default_force_g: int,
         safe_mode: str,
         strict: bool,
+        tare_forces: bool = False,
+        tare_samples: int = 20,
+        tare_max_n: float = 0.5,
         clock=None,
     ) -> None:
         super().__init__(
@@ -101,6 +110,14 @@ class InspireHand(DexterousHand):
         self.startup_timeout_s = float(startup_timeout_s)
         self.default_speed = int(np.clip(default_speed, 0, R.SPEED_SET_MAX))
         self.default_force_g = int(np.clip(default_force_g, 0, R.FORCE_SET_MAX_G))
+        if tare_samples < 1 or not tare_max_n > 0:
+            raise ValueError(f"tare_samples must be >= 1 and tare_max_n > 0, got {tare_samples}, {tare_max_n}")
+        self.tare_forces = bool(tare_forces)
+        self.tare_samples = int(tare_samples)
+        self.tare_max_n = float(tare_max_n)
+        #: FORCE_ACT's unloaded offset per DOF in grams (from :meth:`tare`; zeros until then). Readings are
+        #: reported minus it, and force thresholds are sent plus it, so both are true forces.
+        self.force_offsets_g = np.zeros(6)
         self._clock = clock if clock is not None else RealClock()
         self._engine: Engine | None = None
         self._reset_runtime()
@@ -132,7 +149,7 @@ class InspireHand(DexterousHand):
         self._readback = False
         self._desired: dict[str, tuple[int, ...] | None] = {
             "ANGLE_SET": None,
-            "FORCE_SET": (self.default_force_g,) * 6,
+            "FORCE_SET": self._force_set(np.full(6, self.default_force_g)),
             "SPEED_SET": (self.default_speed,) * 6,
         }
         self._acked: dict[str, tuple[int, ...] | None] = {name: None for name in self._desired}
@@ -165,6 +182,63 @@ class InspireHand(DexterousHand):
                 f"{self._name()}: hand id {self.hand_id} on {self.link_name} does not answer ({reason}); "
                 "check power, wiring, hand id and baud rate, then configure() again"
             )
+        if self.tare_forces:
+            self.force_offsets_g = np.zeros(6)
+            try:
+                self.tare()
+            except DeviceUnavailable:
+                self._close_engine()
+                raise
+
+    def tare(self, samples: int | None = None) -> np.ndarray:
+        """Measure FORCE_ACT's unloaded offsets: the mean raw reading of ``samples`` new complete states per
+        DOF, in grams, becomes :attr:`force_offsets_g`; returns the offsets in N.
+
+        Must hold: the hand is open and touches nothing, and the device is configured but not active (the
+        control loop is not polling it). A DOF whose mean is beyond ``tare_max_n`` is not tared (it keeps its
+        previous offset) and is counted as ``tare_skipped``: a loaded finger would otherwise hide its load.
+        Taring with ``tare_forces = true`` happens in ``configure()``; call this again to re-tare.
+        """
+        if self.state == "active":
+            raise LifecycleError(f"{self._name()}: tare() needs the hand inactive (deactivate() first, hand open)")
+        if self._engine is None:
+            raise LifecycleError(f"{self._name()}: configure() before tare()")
+        n = self.tare_samples if samples is None else int(samples)
+        if n < 1:
+            raise ValueError(f"samples must be >= 1, got {n}")
+        raw: list[tuple[int, ...]] = []
+        seq = self._state_seq + 1  # the next state may have been requested before the tare began: not used
+
+        def collected() -> bool:
+            nonlocal seq
+            if self._state_seq > seq:
+                seq = self._state_seq
+                raw.append(self._regs["FORCE_ACT"])
+            return len(raw) >= n
+
+        timeout_s = self.startup_timeout_s + n * 0.05  # a state takes ~9 ms at 115 200 baud; 5× margin
+        if not self._run_until(collected, timeout_s):
+            raise DeviceUnavailable(
+                f"{self._name()}: {len(raw)} of {n} force readings for the tare came in {timeout_s:g} s "
+                f"({self._fatal or 'no feedback'}); check power and wiring, then configure() again")
+        mean = np.mean(np.asarray(raw, dtype=np.float64), axis=0)
+        limit_g = self.tare_max_n / units.GRAM_FORCE_N
+        for i, g in enumerate(mean):
+            if abs(g) > limit_g:
+                self.count_fault("tare_skipped", f"{self._name()}: {R.DOF_NAMES[i]} reads {g:.0f} g unloaded "
+                                                 f"(beyond tare_max_n {self.tare_max_n:g} N): is it touching "
+                                                 "something? open the hand and tare again")
+            else:
+                self.force_offsets_g[i] = g
+        self._desired["FORCE_SET"] = self._force_set(self._force_limit_g)  # the same true limit, new offset
+        return units.grams_to_newtons(self.force_offsets_g)
+
+    def _force_set(self, true_g: np.ndarray) -> tuple[int, ...]:
+        """FORCE_SET for a true force limit in grams: the hand compares its *measured* force (true + offset)
+        with FORCE_SET, so the offset is added; rounded and clipped to the register's 0..1000."""
+        self._force_limit_g = np.asarray(true_g, dtype=np.float64).copy()
+        return tuple(int(v) for v in np.clip(np.rint(self._force_limit_g + self.force_offsets_g), 0,
+                                             R.FORCE_SET_MAX_G))
 
     def _on_activate(self) -> None:
         seq = self._state_seq
@@ -355,7 +429,7 @@ class InspireHand(DexterousHand):
         else:
             vel = np.zeros(6)
         self._prev_pos, self._prev_stamp = pos, now_ns
-        forces = units.grams_to_newtons(regs["FORCE_ACT"])
+        forces = units.grams_to_newtons(np.asarray(regs["FORCE_ACT"], dtype=np.float64) - self.force_offsets_g)
         status = tuple(R.status_name(c) for c in regs.get("STATUS", (255,) * 6))
         errors = regs.get("ERROR", (0,) * 6)
         for i, bits in enumerate(errors):
@@ -406,7 +480,7 @@ class InspireHand(DexterousHand):
         forces = (units.newtons_to_force_counts(cmd.max_forces) if cmd.max_forces is not None
                   else np.full(6, self.default_force_g))
         speeds = units.speed_to_counts(cmd.speeds) if cmd.speeds is not None else np.full(6, self.default_speed)
-        self._desired["FORCE_SET"] = tuple(int(v) for v in forces)
+        self._desired["FORCE_SET"] = self._force_set(forces)
         self._desired["SPEED_SET"] = tuple(int(v) for v in speeds)
         if self._failing:
             self._push_now()
