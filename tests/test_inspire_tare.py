@@ -10,7 +10,9 @@ import pytest
 
 from teleimpedance.drivers.inspire import registers as R
 from teleimpedance.hal_sim.inspire_emulator import KinematicBackend, VirtualObject
-from teleimpedance.runtime.hal import HandCommand, LifecycleError, create
+from teleimpedance.runtime.hal import DeviceUnavailable, HandCommand, LifecycleError, create
+from tests.test_inspire_can import can_rig  # noqa: F401  (a fixture)
+from tests.test_inspire_can import run as can_run
 from tests.test_inspire_serial import rig, run
 
 G = 9.80665e-3  # N per gram-force
@@ -83,12 +85,12 @@ def test_a_finger_that_reads_a_load_while_tared_is_not_tared_and_is_counted():
 
 def test_tare_needs_an_inactive_configured_hand_and_can_be_repeated():
     r = grasp_rig()
-    with pytest.raises(LifecycleError, match="configure"):
+    with pytest.raises(LifecycleError, match="inactive, not unconfigured"):
         r.hand.tare()
     r.hand.configure()
     np.testing.assert_allclose(r.hand.tare(samples=3), OFFSETS_G * G)
     r.hand.activate()
-    with pytest.raises(LifecycleError, match="inactive"):
+    with pytest.raises(LifecycleError, match="inactive, not active"):
         r.hand.tare()
     r.hand.deactivate()
     r.fw.force_offsets_g = OFFSETS_G + 4.0  # the sensor drifted: tare again
@@ -103,3 +105,84 @@ def test_tare_settings_are_validated_and_reach_both_drivers():
     assert (hand.tare_forces, hand.tare_samples, hand.tare_max_n) == (True, 5, 0.3)
     with pytest.raises(ValueError, match="tare_samples"):
         create("hand", "inspire-serial", port="/dev/ttyUSB7", tare_samples=0)
+
+
+def test_force_set_carries_the_offsets_for_the_default_limit_and_the_safe_action():
+    r = grasp_rig(tare_forces=True)
+    r.hand.configure()
+    # the default 1000 g limit plus the offsets, clipped to the register's 1000
+    assert r.fw.get(R.FORCE_SET) == (1000, 967, 1000, 1000, 1000, 993)
+    r.hand.activate()
+    run(r, 0.05)
+    r.faults.drop = 100_000  # replies lost: the hand goes to error and its safe action is pushed unacknowledged
+    with pytest.raises(DeviceUnavailable):
+        run(r, 1.0)
+    assert r.fw.get(R.FORCE_SET) == tuple(int(v) for v in 102 + OFFSETS_G)  # the 1 N floor, true: (117, 69, ...)
+    assert r.fw.get(R.ANGLE_SET) == (1000,) * 6
+
+
+def test_a_finger_that_is_not_open_keeps_its_previous_offset():
+    backend = KinematicBackend()
+    r = rig(backend, force_offsets_g=OFFSETS_G, tare_forces=True, tare_samples=5)
+    r.hand.configure()
+    np.testing.assert_allclose(r.hand.force_offsets_g, OFFSETS_G)
+    closed = np.full(6, 1000.0)
+    closed[3] = 400.0  # the index finger is flexed (it may rest on something): its reading cannot be trusted
+    backend.reset(closed)
+    r.fw.force_offsets_g = OFFSETS_G + 4.0  # the sensor drifted
+    r.fw.changed()
+    r.hand.tare(samples=5)
+    expected = OFFSETS_G + 4.0
+    expected[3] = OFFSETS_G[3]  # skipped: the offset from the configure-time tare stays
+    np.testing.assert_allclose(r.hand.force_offsets_g, expected)
+    assert r.hand.faults["tare_skipped"] == 1
+
+
+def test_a_link_that_fails_while_taring_puts_the_hand_in_error():
+    r = grasp_rig()
+    r.hand.configure()
+    r.faults.drop = 100_000
+    with pytest.raises(DeviceUnavailable, match="while taring"):
+        r.hand.tare()
+    assert r.hand.state == "error"  # so configure() again, as the message says, is a legal next step
+    r.faults.drop = 0
+    r.hand.configure()
+    assert r.hand.state == "inactive"
+    # in configure(): the link drops right after start-up, during the tare
+    r = grasp_rig(tare_forces=True)
+    started = r.hand._started
+
+    def start_then_drop():
+        if started():
+            r.faults.drop = 100_000
+            return True
+        return False
+
+    r.hand._started = start_then_drop
+    with pytest.raises(DeviceUnavailable, match="while taring"):
+        r.hand.configure()
+    assert r.hand.state == "error" and r.hand._engine is None
+
+
+def test_the_can_driver_tares_too(can_rig):
+    r = can_rig
+    r.fw.force_offsets_g = OFFSETS_G.copy()
+    r.fw.changed()
+    r.hand.tare_forces = True
+    r.hand.configure()
+    np.testing.assert_allclose(r.hand.force_offsets_g, OFFSETS_G)
+    r.hand.activate()
+    np.testing.assert_allclose(can_run(r, 0.05).forces, 0.0, atol=1e-12)
+
+
+def test_a_finger_that_moves_while_being_tared_is_not_tared():
+    r = rig(KinematicBackend(), force_offsets_g=OFFSETS_G)
+    r.hand.configure()
+    # the index starts closing slowly (25 counts/s) just as the tare begins: still near open, but moving
+    index = 3
+    assert r.fw.write(R.SPEED_SET.address + 2 * index, (20).to_bytes(2, "little"))  # another client, say
+    assert r.fw.write(R.ANGLE_SET.address + 2 * index, (0).to_bytes(2, "little"))
+    r.hand.tare(samples=20)
+    assert r.hand.faults["tare_skipped"] == 1
+    assert r.hand.force_offsets_g[3] == 0.0 and r.hand.force_offsets_g[0] == OFFSETS_G[0]
+    assert r.fw.get(R.ANGLE_ACT)[3] >= 990  # it was near open throughout: the motion check, not the open one

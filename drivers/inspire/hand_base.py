@@ -183,59 +183,75 @@ class InspireHand(DexterousHand):
                 "check power, wiring, hand id and baud rate, then configure() again"
             )
         if self.tare_forces:
-            self.force_offsets_g = np.zeros(6)
             try:
-                self.tare()
+                self._tare(self.tare_samples)
             except DeviceUnavailable:
                 self._close_engine()
                 raise
 
     def tare(self, samples: int | None = None) -> np.ndarray:
-        """Measure FORCE_ACT's unloaded offsets: the mean raw reading of ``samples`` new complete states per
-        DOF, in grams, becomes :attr:`force_offsets_g`; returns the offsets in N.
+        """Measure FORCE_ACT's unloaded offsets again on an inactive hand; returns :attr:`force_offsets_g` in N.
 
-        Must hold: the hand is open and touches nothing, and the device is configured but not active (the
-        control loop is not polling it). A DOF whose mean is beyond ``tare_max_n`` is not tared (it keeps its
-        previous offset) and is counted as ``tare_skipped``: a loaded finger would otherwise hide its load.
-        Taring with ``tare_forces = true`` happens in ``configure()``; call this again to re-tare.
+        Must hold: the device is ``inactive`` (configured, the control loop not polling it) and the hand is open,
+        still and touching nothing. Each DOF's offset becomes the mean raw FORCE_ACT of ``samples`` (default
+        ``tare_samples``) new complete states, except a DOF that is not open and still, or reads beyond
+        ``tare_max_n``: it keeps its previous offset and is counted ``tare_skipped``. Offsets live as long as this
+        driver object (through ``fail()`` and ``configure()``); ``tare_forces = true`` re-tares in every
+        ``configure()``. A link that fails meanwhile puts the device in ``error`` (``DeviceUnavailable``).
         """
-        if self.state == "active":
-            raise LifecycleError(f"{self._name()}: tare() needs the hand inactive (deactivate() first, hand open)")
-        if self._engine is None:
-            raise LifecycleError(f"{self._name()}: configure() before tare()")
-        n = self.tare_samples if samples is None else int(samples)
+        if self.state != "inactive":
+            raise LifecycleError(f"{self._name()}: tare() needs the hand inactive, not {self.state} "
+                                 "(configure(), or deactivate(), and open the hand first)")
+        try:
+            return self._tare(self.tare_samples if samples is None else int(samples))
+        except DeviceUnavailable as exc:
+            self.fail(str(exc))
+            raise
+
+    #: A DOF counts as open for the tare within this many angle counts of ANGLE_OPEN (1 % of the stroke), and
+    #: as still if its angle moves by at most TARE_STILL_COUNTS over the samples.
+    TARE_OPEN_COUNTS = 10
+    TARE_STILL_COUNTS = 2
+
+    def _tare(self, n: int) -> np.ndarray:
         if n < 1:
             raise ValueError(f"samples must be >= 1, got {n}")
-        raw: list[tuple[int, ...]] = []
-        seq = self._state_seq + 1  # the next state may have been requested before the tare began: not used
-
-        def collected() -> bool:
-            nonlocal seq
-            if self._state_seq > seq:
-                seq = self._state_seq
-                raw.append(self._regs["FORCE_ACT"])
-            return len(raw) >= n
-
-        timeout_s = self.startup_timeout_s + n * 0.05  # a state takes ~9 ms at 115 200 baud; 5× margin
-        if not self._run_until(collected, timeout_s):
-            raise DeviceUnavailable(
-                f"{self._name()}: {len(raw)} of {n} force readings for the tare came in {timeout_s:g} s "
-                f"({self._fatal or 'no feedback'}); check power and wiring, then configure() again")
-        mean = np.mean(np.asarray(raw, dtype=np.float64), axis=0)
+        forces: list[tuple[int, ...]] = []
+        angles: list[tuple[int, ...]] = []
+        for _ in range(n + 1):  # the first new state may have been requested before the tare began: not used
+            seq = self._state_seq
+            if not self._run_until(lambda: self._state_seq > seq, self.startup_timeout_s):
+                raise DeviceUnavailable(
+                    f"{self._name()}: no new state within {self.startup_timeout_s:g} s while taring "
+                    f"({len(forces)} of {n} readings; {self._fatal or 'the hand stopped answering'}); check "
+                    "power and wiring, then configure() again")
+            forces.append(self._regs["FORCE_ACT"])
+            angles.append(self._regs["ANGLE_ACT"])
+        f = np.asarray(forces[1:], dtype=np.float64)
+        a = np.asarray(angles[1:], dtype=np.int64)
+        mean = f.mean(axis=0)
         limit_g = self.tare_max_n / units.GRAM_FORCE_N
-        for i, g in enumerate(mean):
-            if abs(g) > limit_g:
-                self.count_fault("tare_skipped", f"{self._name()}: {R.DOF_NAMES[i]} reads {g:.0f} g unloaded "
-                                                 f"(beyond tare_max_n {self.tare_max_n:g} N): is it touching "
-                                                 "something? open the hand and tare again")
+        for i in range(6):
+            why = None
+            if a[:, i].min() < R.ANGLE_OPEN - self.TARE_OPEN_COUNTS:
+                why = f"is not open (ANGLE_ACT {a[:, i].min()} of {R.ANGLE_OPEN})"
+            elif np.ptp(a[:, i]) > self.TARE_STILL_COUNTS:
+                why = f"moved by {np.ptp(a[:, i])} counts while being tared"
+            elif abs(mean[i]) > limit_g:
+                why = f"reads {mean[i]:.0f} g unloaded (beyond tare_max_n {self.tare_max_n:g} N): is it touching something?"
+            if why is None:
+                self.force_offsets_g[i] = mean[i]
             else:
-                self.force_offsets_g[i] = g
+                self.count_fault("tare_skipped", f"{self._name()}: {R.DOF_NAMES[i]} {why}; it keeps its offset "
+                                                 f"of {self.force_offsets_g[i]:.0f} g: open the hand, then tare()")
         self._desired["FORCE_SET"] = self._force_set(self._force_limit_g)  # the same true limit, new offset
+        self._flush_writes()  # the hand holds the new FORCE_SET before the tare returns
         return units.grams_to_newtons(self.force_offsets_g)
 
     def _force_set(self, true_g: np.ndarray) -> tuple[int, ...]:
         """FORCE_SET for a true force limit in grams: the hand compares its *measured* force (true + offset)
-        with FORCE_SET, so the offset is added; rounded and clipped to the register's 0..1000."""
+        with FORCE_SET, so the offset is added; rounded and clipped to the register's 0..1000 (so with a −33 g
+        offset no true limit below 33 g can be sent, and with +15 g the true ceiling is 985 g)."""
         self._force_limit_g = np.asarray(true_g, dtype=np.float64).copy()
         return tuple(int(v) for v in np.clip(np.rint(self._force_limit_g + self.force_offsets_g), 0,
                                              R.FORCE_SET_MAX_G))
