@@ -115,9 +115,8 @@ class InspireHand(DexterousHand):
         self.tare_forces = bool(tare_forces)
         self.tare_samples = int(tare_samples)
         self.tare_max_n = float(tare_max_n)
-        #: FORCE_ACT's unloaded offset per DOF in grams (from :meth:`tare`; zeros until then). Readings are
-        #: reported minus it, and force thresholds are sent plus it, so both are true forces.
-        self.force_offsets_g = np.zeros(6)
+        self._offsets_g = np.zeros(6)
+        self._offsets_int = (0,) * 6  # _offsets_g rounded to grams, for _force_set
         self._clock = clock if clock is not None else RealClock()
         self._engine: Engine | None = None
         self._reset_runtime()
@@ -240,21 +239,34 @@ class InspireHand(DexterousHand):
             elif abs(mean[i]) > limit_g:
                 why = f"reads {mean[i]:.0f} g unloaded (beyond tare_max_n {self.tare_max_n:g} N): is it touching something?"
             if why is None:
-                self.force_offsets_g[i] = mean[i]
+                self._offsets_g[i] = mean[i]
+                offsets = list(self._offsets_int)
+                offsets[i] = int(np.rint(mean[i]))
+                self._offsets_int = tuple(offsets)
             else:
                 self.count_fault("tare_skipped", f"{self._name()}: {R.DOF_NAMES[i]} {why}; it keeps its offset "
-                                                 f"of {self.force_offsets_g[i]:.0f} g: open the hand, then tare()")
+                                                 f"of {self._offsets_g[i]:.0f} g: open the hand, then tare()")
         self._desired["FORCE_SET"] = self._force_set(self._force_limit_g)  # the same true limit, new offset
         self._flush_writes()  # the hand holds the new FORCE_SET before the tare returns
-        return units.grams_to_newtons(self.force_offsets_g)
+        return units.grams_to_newtons(self._offsets_g)
 
-    def _force_set(self, true_g: np.ndarray) -> tuple[int, ...]:
-        """FORCE_SET for a true force limit in grams: the hand compares its *measured* force (true + offset)
-        with FORCE_SET, so the offset is added; rounded and clipped to the register's 0..1000 (so with a −33 g
-        offset no true limit below 33 g can be sent, and with +15 g the true ceiling is 985 g)."""
-        self._force_limit_g = np.asarray(true_g, dtype=np.float64).copy()
-        return tuple(int(v) for v in np.clip(np.rint(self._force_limit_g + self.force_offsets_g), 0,
-                                             R.FORCE_SET_MAX_G))
+    @property
+    def force_offsets_g(self) -> np.ndarray:
+        """FORCE_ACT's unloaded offset per DOF in grams (from a tare; zeros until then), a copy. Readings are
+        reported minus it, and force limits are sent plus it (rounded to a gram), so both are true forces."""
+        return self._offsets_g.copy()
+
+    def _force_set(self, true_g) -> tuple[int, ...]:
+        """FORCE_SET for a true force limit in whole grams: the hand compares its *measured* force (true +
+        offset) with FORCE_SET, so the offset (rounded to a gram) is added and the sum clipped to the register's
+        0..1000 (so with a −33 g offset no true limit below 33 g can be sent, and with +15 g the true ceiling is
+        985 g). On every write: plain ints, no numpy temporaries."""
+        self._force_limit_g = true_g  # a fresh array per command, kept for a re-tare
+        grams = true_g.tolist()
+        if not any(self._offsets_int):  # untared: the limit already lies in 0..1000
+            return tuple(grams)
+        top = R.FORCE_SET_MAX_G
+        return tuple(min(max(g + o, 0), top) for g, o in zip(grams, self._offsets_int))
 
     def _on_activate(self) -> None:
         seq = self._state_seq
@@ -445,7 +457,7 @@ class InspireHand(DexterousHand):
         else:
             vel = np.zeros(6)
         self._prev_pos, self._prev_stamp = pos, now_ns
-        forces = units.grams_to_newtons(np.asarray(regs["FORCE_ACT"], dtype=np.float64) - self.force_offsets_g)
+        forces = units.grams_to_newtons(np.asarray(regs["FORCE_ACT"], dtype=np.float64) - self._offsets_g)
         status = tuple(R.status_name(c) for c in regs.get("STATUS", (255,) * 6))
         errors = regs.get("ERROR", (0,) * 6)
         for i, bits in enumerate(errors):
