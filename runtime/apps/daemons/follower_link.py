@@ -51,7 +51,7 @@ class FollowerLink:
             "commands_received": cin.decoder.decoded,
             "commands_bad": cin.dropped,
             "commands_gaps": wd.seq.gaps,
-            "commands_reordered": wd.seq.old + wd.seq.foreign,
+            "commands_reordered": wd.seq.old + wd.seq.foreign + wd.seq.jumps,
             "watchdog_trips": wd.counters.trips,
             "overruns": scheduler.counters.overruns if scheduler else 0,
         }
@@ -64,9 +64,12 @@ class FollowerLink:
             "accepted": wd.counters.accepted,
             "bad": cin.dropped,
             "bad_by_reason": dict(cin.decoder.dropped),
+            "ring_full": cin.full,
             "gaps": wd.seq.gaps,
             "reordered": wd.seq.old,
             "foreign": wd.seq.foreign,
+            "jumps": wd.seq.jumps,
+            "resyncs": wd.seq.resyncs,
             "stale": wd.counters.stale,
             **more,
         }

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from teleimpedance.runtime.apps.config import load_rig
+from teleimpedance.runtime.apps.config.rig import check_role
 from teleimpedance.runtime.apps.daemons.common import (
     DaemonError,
     StatusWriter,
@@ -63,6 +64,7 @@ def run_daemon(
         if not Path(skill).is_file():
             raise UsageError(f"--skill {skill}: no such file; write one with 'teleimpedance learn skill --out FILE'")
         rig.master.skill = str(Path(skill).resolve())
+    check_role(rig, role, rig_path)  # the file names this daemon's devices (before anything is opened)
     base_dir = Path(rig_path).resolve().parent
     out = StatusWriter()
     section = getattr(rig, role)

@@ -1,8 +1,9 @@
 """Which daemon runs for a rig: one table of (role, device) → the devices it needs and how it is built.
 
 What must hold: every ``[follower] device`` / ``[master] device`` value the rig schema accepts has exactly one
-entry; an entry names its devices in start order by the rig-file key that names them (``[follower] hand`` …),
-so :func:`~.run.run_daemon` starts them, reports a missing or wrong one by that key, and builds the daemon.
+entry; the devices it needs are the rig schema's ``ROLE_DEVICES`` (one table, which ``config check`` reads too),
+in start order by the rig-file key that names them (``[follower] hand`` …), so :func:`~.run.run_daemon` starts
+them, reports a missing or wrong one by that key, and builds the daemon.
 Daemon modules are imported only when their daemon is built.
 """
 
@@ -13,13 +14,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from teleimpedance.runtime.apps.config.rig import ROLE_DEVICES
+
 
 @dataclass(frozen=True)
 class DaemonKind:
     role: str  # "follower" | "master"
     device: str  # the section's ``device`` value: "hand" | "arm" | "dual_arm" | "myoelectric"
-    devices: tuple[tuple[str, str], ...]  # (section key naming the device, device kind), in start order
     factory: str  # "module:function" building the daemon: f(rig, devices, transport, base_dir=..., **kw)
+
+    @property
+    def devices(self) -> tuple[tuple[str, str], ...]:
+        """(section key naming the device, device kind), in start order: the rig schema's ``ROLE_DEVICES``."""
+        return ROLE_DEVICES[(self.role, self.device)]
 
     def device_names(self, rig) -> list[tuple[str, str]]:
         """``(name in [devices], kind)`` of each device, from the rig's section."""
@@ -35,12 +42,12 @@ _PKG = "teleimpedance.runtime.apps.daemons"
 DAEMONS: dict[tuple[str, str], DaemonKind] = {
     (k.role, k.device): k
     for k in (
-        DaemonKind("follower", "hand", (("hand", "hand"),), f"{_PKG}.follower:build"),
-        DaemonKind("follower", "arm", (("arm", "arm"),), f"{_PKG}.arm_follower:build"),
-        DaemonKind("master", "hand", (("glove", "glove"),), f"{_PKG}.master:build"),
-        DaemonKind("master", "arm", (("emg", "emg"), ("stylus", "stylus")), f"{_PKG}.arm_master:build"),
-        DaemonKind("follower", "dual_arm", (("dual_arm", "dual_arm"),), f"{_PKG}.dual_arm_follower:build"),
-        DaemonKind("master", "myoelectric", (("emg_left", "emg"), ("emg_right", "emg")), f"{_PKG}.myo_master:build"),
+        DaemonKind("follower", "hand", f"{_PKG}.follower:build"),
+        DaemonKind("follower", "arm", f"{_PKG}.arm_follower:build"),
+        DaemonKind("master", "hand", f"{_PKG}.master:build"),
+        DaemonKind("master", "arm", f"{_PKG}.arm_master:build"),
+        DaemonKind("follower", "dual_arm", f"{_PKG}.dual_arm_follower:build"),
+        DaemonKind("master", "myoelectric", f"{_PKG}.myo_master:build"),
     )
 }
 

@@ -137,8 +137,10 @@ class Settings:
         return ALL_OBJECTS if self.all_objects else GRASP_OBJECTS
 
     def check(self) -> None:
-        if self.trials < 1:
-            raise ValueError("--trials must be at least 1")
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise ValueError(f"--trials must be 1..{MAX_TRIALS}")
+        if not self.duration_s <= MAX_TRIAL_S:
+            raise ValueError(f"--duration must be at most {MAX_TRIAL_S:g} s per trial")
         if not self.stable_s > 0:
             raise ValueError("stable_s must be > 0")
         if self.duration_s - self.stable_s < SETTLED_S - 1e-9:
@@ -167,6 +169,13 @@ class Settings:
         message = getattr(self.feeling, "message", None)  # FeelingParams check their own values when built
         if message is not None:
             raise ValueError(f"operator: {message}")
+        if not (math.isfinite(self.k0) and 0 < self.k0 <= 100):
+            raise ValueError("--k0 must be a positive stiffness coefficient up to 100 (the K_r range is 1 to 5)")
+
+
+#: Bounds of the command-line settings: beyond them a run takes days (trials × modes × objects × duration).
+MAX_TRIALS = 1000
+MAX_TRIAL_S = 600.0
 
 
 # ---------------------------------------------------------------------------------------------- building

@@ -19,7 +19,7 @@ from tests.runtime.apps.daemons.conftest import is_mode
 MS = 1_000_000
 # The master-gone variant: a timeout long enough that the liveliness token's disappearance (a killed process's
 # TCP link closes at once) wins the race on any machine; the stale variant keeps the default 20 ms.
-GONE_TIMEOUT_MS = 3000.0
+GONE_TIMEOUT_MS = 1000.0  # the largest timeout a rig file may set
 
 
 def write_rig(tmp_path, *, master_gone: bool) -> str:
