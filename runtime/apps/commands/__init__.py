@@ -15,4 +15,5 @@ MODULES: tuple[str, ...] = (
     "teleimpedance.runtime.apps.commands.latency",
     "teleimpedance.runtime.apps.commands.record",
     "teleimpedance.runtime.apps.commands.learn",
+    "teleimpedance.runtime.apps.commands.view",
 )

@@ -19,10 +19,10 @@ def add_command(subparsers, name: str, help: str, description: str, examples: li
 
 def add_daemon_command(
     subparsers, role: str, help: str, description: str, examples: list[str], *, skill: bool = False
-) -> None:
+) -> argparse.ArgumentParser:
     """Register the ``follower`` or ``master`` daemon: ``--rig``, ``--duration``, ``--json``, ``--no-rt``, run by
     :func:`~teleimpedance.runtime.apps.daemons.run.run_daemon` (imported when it runs: zenoh stays out of
-    ``--help``)."""
+    ``--help``); returns the parser, for a command's own flags (the follower's ``--viewer``)."""
     p = add_command(subparsers, role, help, description, examples)
     p.add_argument("--rig", required=True, metavar="FILE", help="rig file (TOML)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
@@ -37,6 +37,10 @@ def add_daemon_command(
         from teleimpedance.runtime.apps.daemons.run import run_daemon
 
         extra = {"skill": args.skill} if skill and args.skill is not None else {}
-        return run_daemon(role, args.rig, duration_s=args.duration, json_status=args.json, no_rt=args.no_rt, **extra)
+        viewer = getattr(args, "viewer", False)  # the follower's --viewer (MuJoCo's window)
+        return run_daemon(
+            role, args.rig, duration_s=args.duration, json_status=args.json, no_rt=args.no_rt, viewer=viewer, **extra
+        )
 
     p.set_defaults(func=_run)
+    return p
