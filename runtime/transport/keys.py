@@ -64,6 +64,22 @@ STREAMS: dict[str, Stream] = {
             True,
             "both arms' end effectors and forearm joints, sphere forces and follower mode",
         ),
+        Stream(
+            "joint_command",
+            "master",
+            MsgType.JOINT_COMMAND,
+            True,
+            True,
+            "joint targets and grippers of an arm pair (teleoperation by posture), per camera frame",
+        ),
+        Stream(
+            "joint_state",
+            "follower",
+            MsgType.JOINT_STATE,
+            True,
+            True,
+            "arm pair joints, targets, grippers and follower mode",
+        ),
     )
 }
 

@@ -13,6 +13,7 @@ _KIND_LISTS = {
     "glove_subject": "GLOVE",
     "arm_subject": "ARM",
     "dual_arm_subject": "DUAL_ARM",
+    "skeleton_subject": "SKELETON",
 }
 
 

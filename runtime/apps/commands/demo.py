@@ -6,7 +6,10 @@ from pathlib import Path
 
 from teleimpedance.runtime.apps.commands._common import add_command
 
-DEFAULT_RIG = Path(__file__).resolve().parents[3] / "deploy" / "demo.toml"  # runtime/apps/commands/ → the tree
+DEPLOY = Path(__file__).resolve().parents[3] / "deploy"  # runtime/apps/commands/ → the tree
+DEFAULT_RIG = DEPLOY / "demo.toml"
+#: The rig of each ``--mode`` when ``--rig`` is not given.
+MODE_RIGS = {"hand": DEFAULT_RIG, "skeleton": DEPLOY / "demo-skeleton.toml"}
 
 
 def add_parser(sub) -> None:
@@ -31,12 +34,26 @@ def add_parser(sub) -> None:
             "teleimpedance demo --duration 30 --json demo.json",
             "teleimpedance demo --headless --duration 8 --out runs/ci-demo",
             "teleimpedance demo --view --duration 60     # and open the printed address in a browser",
+            "teleimpedance demo --mode skeleton --duration 20",
         ],
+    )
+    p.add_argument(
+        "--mode",
+        choices=sorted(MODE_RIGS),
+        default=None,
+        help="hand: the grasp demo (the default); skeleton: teleoperation by posture, a simulated Kinect operator "
+        "driving a simulated arm pair (deploy/demo-skeleton.toml, docs/skeleton.md); with --rig, the rig's "
+        "[master] device decides unless --mode is given",
     )
     p.add_argument("--duration", type=float, default=15.0, metavar="S", help="run for S seconds (default 15)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the summary to FILE")
     p.add_argument("--headless", action="store_true", help="plain status lines instead of the live table")
-    p.add_argument("--rig", default=str(DEFAULT_RIG), metavar="FILE", help="rig file (default deploy/demo.toml)")
+    p.add_argument(
+        "--rig",
+        default=None,
+        metavar="FILE",
+        help="rig file (default deploy/demo.toml; deploy/demo-skeleton.toml with --mode skeleton)",
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default runs/<time>)")
     p.add_argument(
         "--view", action="store_true", help="also run `teleimpedance view`: the rig live in a browser (docs/viewer.md)"
@@ -60,13 +77,15 @@ def _run(args) -> int:
     if args.json is not None:
         check_output_file("--json", args.json)
     run_dir = Path(args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}")
+    rig = args.rig or str(MODE_RIGS[args.mode or "hand"])
     summary = run_demo(
-        args.rig,
+        rig,
         run_dir,
         args.duration,
         headless=args.headless,
         view=args.view,
         view_ports=(args.web_port, args.grpc_port),
+        mode=args.mode,
     )
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=2, default=str))

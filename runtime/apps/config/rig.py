@@ -87,7 +87,7 @@ class RtConfig(Section):
 
 
 class DeviceConfig(Section):
-    kind: Literal["hand", "emg", "stylus", "glove", "arm", "dual_arm"] = Field(
+    kind: Literal["hand", "emg", "stylus", "glove", "arm", "dual_arm", "skeleton"] = Field(
         description="Device kind (HAL contract)."
     )
     driver: str = Field(description='Driver type name, e.g. "sim", "inspire-serial" (see `teleimpedance devices`).')
@@ -104,7 +104,7 @@ class RigConfig(Section):
     devices: dict[str, DeviceConfig] = Field(default_factory=dict, description="Devices by name.")
 
 
-assert set(KINDS) == {"hand", "emg", "stylus", "glove", "arm", "dual_arm"}
+assert set(KINDS) == {"hand", "emg", "stylus", "glove", "arm", "dual_arm", "skeleton"}
 
 
 def _type_name(err: dict) -> str:
@@ -197,6 +197,8 @@ ROLE_DEVICES: dict[tuple[str, str], tuple[tuple[str, str], ...]] = {
     ("master", "arm"): (("emg", "emg"), ("stylus", "stylus")),
     ("follower", "dual_arm"): (("dual_arm", "dual_arm"),),
     ("master", "myoelectric"): (("emg_left", "emg"), ("emg_right", "emg")),
+    ("follower", "skeleton"): (("skeleton_right_arm", "arm"), ("skeleton_left_arm", "arm")),
+    ("master", "skeleton"): (("skeleton", "skeleton"),),
 }
 ROLES = ("follower", "master")
 

@@ -20,7 +20,7 @@ from teleimpedance.runtime.apps.config.rig import ROLE_DEVICES
 @dataclass(frozen=True)
 class DaemonKind:
     role: str  # "follower" | "master"
-    device: str  # the section's ``device`` value: "hand" | "arm" | "dual_arm" | "myoelectric"
+    device: str  # the section's ``device`` value: "hand" | "arm" | "dual_arm" | "myoelectric" | "skeleton"
     factory: str  # "module:function" building the daemon: f(rig, devices, transport, base_dir=..., **kw)
 
     @property
@@ -48,6 +48,8 @@ DAEMONS: dict[tuple[str, str], DaemonKind] = {
         DaemonKind("master", "arm", f"{_PKG}.arm_master:build"),
         DaemonKind("follower", "dual_arm", f"{_PKG}.dual_arm_follower:build"),
         DaemonKind("master", "myoelectric", f"{_PKG}.myo_master:build"),
+        DaemonKind("follower", "skeleton", f"{_PKG}.skeleton_follower:build"),
+        DaemonKind("master", "skeleton", f"{_PKG}.skeleton_master:build"),
     )
 }
 

@@ -103,7 +103,12 @@ def run_demo(
     console: Console | None = None,
     view: bool = False,
     view_ports: tuple[int, int] = (9090, 9876),
+    mode: str | None = None,
 ) -> dict:
+    """``mode``: ``"hand"`` (the grasp demo's view and report) or ``"skeleton"`` (teleoperation by posture:
+    :mod:`.posture`); ``None``: the rig's ``[master] device`` decides. The processes are the same."""
+    from teleimpedance.runtime.apps.demo import posture
+
     console = console or Console()
     if not console.is_terminal:
         console = Console(width=170)  # logs: keep a status line on one line
@@ -112,11 +117,13 @@ def run_demo(
     from teleimpedance.runtime.apps.config import load_rig
 
     rig = load_rig(rig_path)
+    if mode is None:
+        mode = "skeleton" if rig.master.device == "skeleton" else "hand"
     follower = DaemonProcess("follower", rig_path, own_session=True)
     master = DaemonProcess("master", rig_path, own_session=True)
     recorder = viewer = None
     viewing: dict | None = None
-    live_view = LiveView()
+    live_view = posture.PostureView() if mode == "skeleton" else LiveView()
     error = None
     started = time.monotonic()
     interrupted = False
@@ -139,7 +146,11 @@ def run_demo(
                 console.print(f"viewer: {exc}; the demo goes on without it", highlight=False, soft_wrap=True)
         master.start()
         wait_started(master)
-        live_view.note("follower and master started; the scripted operator grasps each object in turn")
+        live_view.note(
+            "follower and master started; the operator switches control on with the left hand and pushes down"
+            if mode == "skeleton"
+            else "follower and master started; the scripted operator grasps each object in turn"
+        )
         started = time.monotonic()
         live_ok = console.is_terminal and not headless
         end = started + duration_s
@@ -179,7 +190,8 @@ def run_demo(
             recording = _stop_recorder(recorder) if recorder is not None else None
             if viewer is not None:
                 viewing = _stop_viewer(viewer)
-    summary = build_summary(
+    build = posture.build_posture_summary if mode == "skeleton" else build_summary
+    summary = build(
         rig_path=rig_path,
         run_dir=run_dir,
         duration_s=elapsed,
@@ -199,9 +211,12 @@ def run_demo(
     )
     if viewing is not None:
         summary["viewer"] = {k: v for k, v in viewing.items() if k != "event"}
-    summary["plots"] = write_plots(summary, follower.summary, master.summary, mcap_path, run_dir)
+    if mode == "skeleton":
+        summary["plots"] = posture.write_posture_plots(summary, mcap_path, run_dir)
+    else:
+        summary["plots"] = write_plots(summary, follower.summary, master.summary, mcap_path, run_dir)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
-    print_report(summary, console)
+    (posture.print_posture_report if mode == "skeleton" else print_report)(summary, console)
     return summary
 
 

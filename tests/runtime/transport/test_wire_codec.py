@@ -83,6 +83,8 @@ def test_sizes_are_the_documented_ones():
         "ARM_STATE": 228,
         "MYO_COMMAND": 100,
         "DUAL_ARM_STATE": 208,
+        "JOINT_COMMAND": 148,
+        "JOINT_STATE": 212,
     }
 
 
