@@ -477,6 +477,10 @@ class DualArmStateMsg(
     )
     commands_received: int = counter(_RECEIVED.format(what="myoelectric commands", key="myo_command"), default=0)
     commands_bad: int = counter(_BAD.format(key="myo_command"), default=0)
+    commands_gaps: int = counter("commands missing in the sequence", default=0)
+    commands_reordered: int = counter(_REORDERED, default=0)
+    watchdog_trips: int = counter("active → safe transitions", default=0)
+    overruns: int = counter("control loop overruns", default=0)
 
 
 N_ARM_JOINTS = 6  # joints of each robot arm, base to tool (the sim arm's arm6: hal_sim/arm.py JOINT_NAMES)
