@@ -12,7 +12,9 @@ Modes (``set_mode``; switching resets the DCP phase, keeps contact and identific
 - ``"adaptive"`` — FL-DCP (paper §2.4): fixed gain until the hand has been in contact for the identification
   window; then, for each finger in contact, K_s from the DCP K_0 → K_r whose phase is driven by
   R = min(F_n, F_r)/F_r, and its closing torque capped at (F_r + margin)·moment_arm so the static fingertip
-  force stays at or under F_r. A finger that releases goes back to K_0; a hand release forgets F_r/K_r.
+  force stays at or under F_r. The cap comes on first order (``impedance.ceiling_time_constant_s``) from the
+  torque in effect and never rises, so it never lets a finger press harder than it did (docs/algorithms.md,
+  "Force ceiling"). A finger that releases goes back to K_0; a hand release forgets F_r/K_r.
 
 A hand with the ``"torque"`` capability gets torques (and the target as positions). A hand without it gets the
 force-limited position equivalent (target angle + FORCE_SET threshold + speed, see
@@ -163,6 +165,19 @@ class HandPipeline:
         self._tau_low = -self.gains.torque_limit
         self._tau_high = self.gains.torque_limit.copy()
         self._force_cap = np.full(6, p.impedance.force_cap_N)
+        # the adaptive force ceiling (N per DOF) and what it approaches: min(top, F_r + margin), top = the torque
+        # limit over the lever (torque mode) or the FORCE_SET cap
+        self._ceiling_N = np.zeros(6)
+        self._ceiling_target_N = np.zeros(6)
+        self._ceiling_excess_N = np.zeros(6)  # how far above the target the ceiling started (N per DOF)
+        self._ceiling_decay = 0.0  # exp(−(time since switch-on)/τ); 0 once the ceiling has arrived
+        self._ceiling_start_N = np.zeros(6)
+        self._ceiling_top_N = (
+            self.gains.torque_limit / self.gains.moment_arm if torque_capable else np.full(6, p.impedance.force_cap_N)
+        )
+        self._ceiling_on = False  # the adaptive ceiling applied in the previous step
+        self._command_known = False  # _tau / _force_limit hold the previous step's command (not after position mode)
+        self._ceiling_tau_s = p.impedance.ceiling_time_constant_s
         self._force_limit = np.zeros(6)
         self._omega = 2.0 * math.pi * p.target_cutoff_hz
         self.bad_targets = 0
@@ -240,6 +255,7 @@ class HandPipeline:
             r.K_r = found.K_r if found is not None else math.nan
 
         if self._mode == "position":
+            self._ceiling_on = self._command_known = False
             r.command = HandCommand(positions=self._filtered)
             return r
 
@@ -256,13 +272,17 @@ class HandPipeline:
             k_nm = self._k_fixed_nm
         self._k_adapted = adaptive
 
-        # 5. impedance (torque mode) or its force-limited position equivalent.
+        # 5. impedance (torque mode) or its force-limited position equivalent, under the adaptive ceiling.
+        switched_on = adaptive and not self._ceiling_on
+        self._ceiling_on = adaptive
         if self.torque_capable:
             high = self.gains.torque_limit
             if adaptive:
+                start = None
+                if switched_on and self._command_known:  # the closing torque in effect, as a fingertip force
+                    start = np.divide(self._tau, self.gains.moment_arm, out=self._ceiling_start_N)
                 high = self._tau_high
-                np.multiply(self.gains.moment_arm, r.F_r + p.impedance.force_margin_N, out=high)
-                np.minimum(high, self.gains.torque_limit, out=high)
+                np.multiply(self._ceiling(r.F_r, switched_on, start, dt), self.gains.moment_arm, out=high)
                 np.copyto(high, self.gains.torque_limit, where=self._no_ceiling)
             impedance_torque(
                 k_nm,
@@ -281,7 +301,9 @@ class HandPipeline:
         else:
             cap = self._force_cap
             if adaptive:
-                cap.fill(min(p.impedance.force_cap_N, r.F_r + p.impedance.force_margin_N))
+                # the FORCE_SET threshold in effect (the previous step's) is where the ceiling starts
+                start = self._force_limit if self._command_known else None
+                np.copyto(cap, self._ceiling(r.F_r, switched_on, start, dt))
                 np.copyto(cap, p.impedance.force_cap_N, where=self._no_ceiling)
             else:
                 cap.fill(p.impedance.force_cap_N)
@@ -295,7 +317,39 @@ class HandPipeline:
                 out=self._force_limit,
             )
             r.command = HandCommand(positions=self._filtered, max_forces=self._force_limit, speeds=self.gains.speed)
+        self._command_known = True
         return r
+
+    def _ceiling(self, f_r: float, switched_on: bool, start_N: np.ndarray | None, dt: float) -> np.ndarray:
+        """The adaptive force ceiling per DOF (N) for this step: target + E·exp(−t/τ), where target =
+        min(top, F_r + margin), τ = ``ceiling_time_constant_s``, t the time since it switched on, and E how far
+        the force equivalent of the previous step's command (``start_N``) was above the target then (clipped to
+        [0, top − target]; 0 when there is none, after position mode). It never rises, so it never lets a finger
+        press harder than the command in effect when it switched on. DOFs without the ceiling (thumb rotation,
+        fingers not in contact) have E = 0, so a finger whose contact begins later gets the target at once. Once
+        exp(−t/τ) is below 1e-12 it is the target itself: the steady state costs what a step-change ceiling
+        costs. Returns an internal buffer."""
+        target = self._ceiling_target_N
+        np.minimum(self._ceiling_top_N, f_r + self.params.impedance.force_margin_N, out=target)
+        excess = self._ceiling_excess_N
+        if switched_on:
+            if start_N is not None and self._ceiling_tau_s > 0.0:
+                np.clip(start_N, target, self._ceiling_top_N, out=excess)
+                excess -= target
+                self._ceiling_decay = 1.0
+            else:
+                self._ceiling_decay = 0.0
+        if self._ceiling_decay == 0.0:
+            return target
+        self._ceiling_decay *= math.exp(-dt / self._ceiling_tau_s)
+        if self._ceiling_decay < 1e-12:
+            self._ceiling_decay = 0.0
+            return target
+        np.copyto(excess, 0.0, where=self._no_ceiling)
+        ceiling = self._ceiling_N
+        np.multiply(excess, self._ceiling_decay, out=ceiling)
+        ceiling += target
+        return ceiling
 
     def _on_events(self, events: tuple[ContactEvent, ...]) -> None:
         for ev in events:

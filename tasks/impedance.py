@@ -23,6 +23,7 @@ What must hold:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,10 +46,21 @@ class ImpedanceParams:
     torque_limit_Nm: float | tuple[float, ...] = 0.5  # saturation, both directions
     moment_arm_m: float | tuple[float, ...] = 0.05  # fingertip force → joint torque lever (τ = F·r)
     force_margin_N: float = 0.0  # adaptive ceiling = (F_r + margin)·r
+    # The adaptive ceiling comes in as a first-order approach with this time constant from the torque (or, on a
+    # hand without torque mode, the FORCE_SET threshold) in effect when it switches on; 0: in one step. A closing
+    # torque that falls faster than an object's wall can follow lifts the fingertip off it, and the finger strikes
+    # the wall again harder than it pressed before. The press test (hal_sim.world.stiffness.measure_backoff:
+    # drops of 0.5 and 1 N onto each object's F_r and F_r + 1 N, five objects) lifts it off in 8 of 20 cases in
+    # one step, 3 at 5 ms, 1 at 10 ms, none from 15 ms; 30 ms is twice that (docs/algorithms.md, "Force ceiling").
+    ceiling_time_constant_s: float = 0.03
     # Force-limited position equivalent:
     force_floor_N: float = 0.2  # smallest threshold sent, so a finger can always start to move
     force_cap_N: float = 10.0  # largest threshold (the Inspire's 1000 g ≈ 9.8 N range)
     speed_rad_s: float | tuple[float, ...] = 3.5  # SPEED_SET: about a full stroke in 0.8 s (Inspire 1000)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.ceiling_time_constant_s) and self.ceiling_time_constant_s >= 0.0):
+            raise ValueError(f"ceiling_time_constant_s must be finite and >= 0, got {self.ceiling_time_constant_s}")
 
     def arrays(self) -> ImpedanceArrays:
         return ImpedanceArrays(

@@ -140,6 +140,101 @@ def test_adaptive_sequence_open_loop(dcp):
     assert not identified and math.isnan(F_r) and math.isnan(K_r) and (k_s == 5.0).all()
 
 
+def _press_until_identified(p, fingers=(0, 2, 3, 4)):
+    """Forces pressed on ``fingers`` under a fixed target and pose (ε = 0.6 rad) for 2.5 s (identified at about
+    1.1 s); returns the per-step log of (identified, F_r, torques or max_forces, K_s) and the identifying step."""
+    forces = contact_trace(n=2500, fingers=fingers, slope=10.0)
+    log, k_id = [], None
+    for k in range(forces.shape[0]):
+        r = p.update(state(k, q=np.full(6, 0.6), forces=forces[k]), np.full(6, 1.2), k * MS, 1e-3)
+        cmd = r.command.torques if r.command.torques is not None else r.command.max_forces
+        log.append((r.identified, r.F_r, cmd.copy(), r.k_s.copy()))
+        if r.identification is not None:
+            k_id = k
+    return log, k_id
+
+
+@pytest.mark.parametrize("tc", [0.03, 0.01])
+def test_the_adaptive_ceiling_falls_first_order_from_the_torque_in_effect(dcp, tc):
+    """At identification the closing torque is K_0·ε = 0.3 N·m, well above F_r·r: the ceiling starts there and
+    falls to F_r·r with the time constant (a torque that drops in one step lifts a fingertip off a stiff wall,
+    docs/algorithms.md "Force ceiling"); thumb rotation and the free ring finger keep the plain limit."""
+    p = pipeline(dcp, "adaptive", impedance=ImpedanceParams(ceiling_time_constant_s=tc))
+    log, k_id = _press_until_identified(p)
+    arm = 0.05
+    before = log[k_id - 1][2]
+    eps = np.minimum(1.2, UPPER) - 0.6  # the thumb bend's target is clipped at its 66.6° limit
+    assert before == pytest.approx(0.5 * eps)  # the fixed gain: 5 × 0.1 N·m/rad × ε
+    f_r = log[k_id][1]
+    capped = 0
+    for j in range(0, 300):
+        _, _, torques, k_s = log[k_id + j]
+        for dof in (0, 2, 3, 4):  # the DCP lowers K_s meanwhile: the torque is the smaller of K_s·ε and the ceiling
+            ceiling = f_r * arm + (before[dof] - f_r * arm) * math.exp(-(j + 1) * 1e-3 / tc)
+            assert torques[dof] == pytest.approx(min(k_s[dof] * 0.1 * eps[dof], ceiling), rel=1e-9), (j, dof)
+            capped += k_s[dof] * 0.1 * eps[dof] > ceiling
+        assert torques[1] == pytest.approx(0.3) and torques[5] < 0.5
+    assert capped > 4 * 20  # the ceiling, not K_s, set the torque for at least the first 20 ms
+    assert log[-1][2][3] == pytest.approx(min(log[-1][3][3] * 0.06, f_r * arm), rel=1e-6)
+
+
+def test_a_zero_time_constant_is_the_ceiling_in_one_step(dcp):
+    p = pipeline(dcp, "adaptive", impedance=ImpedanceParams(ceiling_time_constant_s=0.0))
+    log, k_id = _press_until_identified(p)
+    assert log[k_id - 1][2][3] == pytest.approx(0.3)
+    assert log[k_id][2][3] == pytest.approx(log[k_id][1] * 0.05)
+
+
+def test_a_finger_that_touches_after_identification_gets_the_ceiling_at_once(dcp):
+    """Only the fingers pressing when the ceiling switches on ease into it; a finger whose contact begins later
+    is capped at F_r·r from its onset (at 0.15 N it does not press against anything yet)."""
+    p = pipeline(dcp, "adaptive")
+    forces = contact_trace(n=3000, fingers=(3,), slope=10.0)
+    late = np.clip((np.arange(3000) * 1e-3 - 1.5) * 10.0, 0.0, 3.0)  # the ring finger from 1.5 s
+    forces[:, 1] = late
+    onset_k, k_id = None, None
+    for k in range(3000):
+        r = p.update(state(k, q=np.full(6, 0.6), forces=forces[k]), np.full(6, 1.2), k * MS, 1e-3)
+        if r.identification is not None:
+            k_id = k
+        if onset_k is None and any(e.finger == 1 and e.kind == "onset" for e in r.events):
+            onset_k = k
+            assert k_id is not None and onset_k > k_id + 300
+            assert r.command.torques[1] == pytest.approx(min(r.k_s[1] * 0.1 * 0.6, r.F_r * 0.05))
+            assert r.command.torques[1] < 0.3 - 0.05
+
+
+def test_after_position_mode_the_ceiling_starts_at_its_target(dcp):
+    """Position mode commands no torque, so there is none in effect to start from: a switch to adaptive after
+    identification puts the ceiling at F_r·r at once."""
+    p = pipeline(dcp, "position")
+    forces = contact_trace(n=1500, fingers=(3,), slope=10.0)
+    for k in range(1500):
+        r = p.update(state(k, q=np.full(6, 0.6), forces=forces[k]), np.full(6, 1.2), k * MS, 1e-3)
+    assert r.identified
+    p.set_mode("adaptive")
+    r = p.update(state(1500, q=np.full(6, 0.6), forces=forces[1499]), np.full(6, 1.2), 1500 * MS, 1e-3)
+    assert r.command.torques[3] == pytest.approx(r.F_r * 0.05)
+
+
+def test_the_force_limited_threshold_eases_into_its_cap_the_same_way(dcp):
+    p = pipeline(dcp, "adaptive", torque=False)
+    log, k_id = _press_until_identified(p, fingers=(3,))
+    before = log[k_id - 1][2][3]
+    assert before == pytest.approx(6.0)  # K_0·ε/r = 0.5·0.6/0.05
+    f_r = log[k_id][1]
+    for j in (0, 10, 30, 100):
+        expected = f_r + (6.0 - f_r) * math.exp(-(j + 1) * 1e-3 / 0.03)
+        assert log[k_id + j][2][3] == pytest.approx(expected, rel=1e-9), j
+    assert log[-1][2][3] == pytest.approx(f_r, rel=1e-6)
+
+
+def test_the_ceiling_time_constant_is_checked():
+    for bad in (-0.01, math.inf, math.nan):
+        with pytest.raises(ValueError, match="ceiling_time_constant_s"):
+            ImpedanceParams(ceiling_time_constant_s=bad)
+
+
 def test_torqueless_hand_gets_force_limited_position_commands(dcp):
     p = pipeline(dcp, "adaptive", torque=False)
     forces = contact_trace(fingers=(3,))
