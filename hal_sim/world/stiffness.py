@@ -75,3 +75,64 @@ def measure_stiffness(
     f, x = np.array(forces), np.array(depths)
     slope = float(np.polyfit(x, f, 1)[0])
     return StiffnessMeasurement(name, slope, f, x)
+
+
+@dataclass(frozen=True)
+class BackoffMeasurement:
+    """The index fingertip's force after its closing torque falls from ``high_n``·r to ``low_n``·r."""
+
+    object: str
+    high_n: float
+    low_n: float
+    time_constant_s: float  # the fall's first-order time constant (the torque's law)
+    start_n: float  # the static force at high_n·r
+    end_n: float  # the force at the end of the record
+    min_n: float  # lowest force during the fall: 0 means the fingertip left the wall
+    max_rise_n: float  # highest force minus start_n (> 0: the finger pressed harder than before the fall)
+    t63_s: float  # time until the force has made 63 % of its fall
+
+
+#: The index fingertip lever (m) of hal_sim's hand, torque over fingertip force (grasp.SIM_HAND_MOMENT_ARMS_M).
+INDEX_LEVER_M = 0.054
+
+
+def measure_backoff(
+    name: str,
+    high_n: float,
+    low_n: float,
+    time_constant_s: float,
+    settle_s: float = 0.8,
+    record_s: float = 1.0,
+    lever_m: float = INDEX_LEVER_M,
+) -> BackoffMeasurement:
+    """Press ``name`` with the index finger in torque mode at ``high_n``·r until static, then lower the torque
+    toward ``low_n``·r first-order with ``time_constant_s`` (0: in one step), as the adaptive force ceiling does
+    (``tasks.hand_pipeline``), and record the fingertip force every millisecond for ``record_s``.
+
+    How fast a finger can come off an object is the object's as much as the controller's: the torque sets the
+    static force, the wall's and the finger's damping over the wall's stiffness set how fast the force gets
+    there, and a torque that falls faster than the wall can follow lifts the fingertip off it.
+    """
+    import math
+
+    world = SimWorld(name)
+    index = world.hand_actuators[3]
+    world.data.ctrl[:] = 0.0
+    world.data.ctrl[index] = high_n * lever_m
+    world.advance(settle_s)
+    start = float(world.fingertip_forces()[3])
+    gain = 1.0 - math.exp(-world.timestep / time_constant_s) if time_constant_s > 0 else 1.0
+    level = high_n
+    trace = []
+    for _ in range(round(record_s / world.timestep)):
+        level += (low_n - level) * gain
+        world.data.ctrl[index] = level * lever_m
+        world.step()
+        trace.append(float(world.fingertip_forces()[3]))
+    f = np.array(trace)
+    end = float(f[-1])
+    fallen = (f - end) / (start - end)
+    t63 = (int(np.argmax(fallen < math.exp(-1.0))) + 1) * world.timestep
+    return BackoffMeasurement(
+        name, high_n, low_n, time_constant_s, start, end, float(f.min()), float(f.max() - start), t63
+    )

@@ -67,19 +67,26 @@ PHASES = ("rate", "value")
 SIM_HAND_MOMENT_ARMS_M: tuple[float, ...] = (0.046, 0.054, 0.057, 0.054, 0.049, 0.05)
 
 
-#: The adaptive force bounds, one per interval of an adaptive trial (docs/experiments.md, "Adaptive force bounds"):
+#: The adaptive force bounds (docs/experiments.md, "Adaptive force bounds"):
 #:
 #: - [start, identified): F_r is not known yet and the pipeline runs the fixed gain K_0, so the adaptive force
 #:   *is* the fixed-gain force: the trace equals the paired fixed-gain trial's exactly. It is not bounded by the
 #:   F_r identified at the end of it: the fixed gain may press harder (measured, 10 trials each: up to F_r + 2.10
 #:   N on the metal bottle, + 1.22 N hard, + 0.25 N medium, + 0.18 N soft bottle; the sponge stays 0.30 N under).
-#: - [identified, identified + CEILING_SETTLE_S): the closing torque is capped at F_r·r from identification on,
-#:   and a finger takes a few tens of ms to back off: the force stays at or under the paired fixed-gain trial's
-#:   peak over the same interval + ``FIXED_GAIN_MARGIN_N`` (measured: + 2e-5 N, the DCP's start overshoot).
-#: - [identified + CEILING_SETTLE_S, end]: no fingertip force exceeds F_r + ``CEILING_MARGIN_N``. The margin
-#:   covers the fingertip lever's load dependence (±2 % of the calibrated lever: tip friction, see
-#:   SIM_HAND_MOMENT_ARMS_M), i.e. 0.08 N at 4 N. Measured: at most +0.05 N over 8 trials on each object.
-CEILING_SETTLE_S = 0.05
+#: - From identification on, every fingertip force stays under the envelope
+#:   F_r + CEILING_MARGIN_N + E0·exp(−(t − t_id)/T_b), E0 = how far over F_r that finger pressed when
+#:   identification closed (0 if under; ``identification_excess_N``), T_b the object's back-off time
+#:   (``ceiling_backoff_s``). Why: the pipeline's torque ceiling starts at the torque in effect and falls to F_r·r
+#:   first order (``ImpedanceParams.ceiling_time_constant_s``, 30 ms), so it never makes a finger press harder
+#:   than it did, and the force comes down as fast as the ceiling and the object let it. T_b is measured, not
+#:   chosen: the slowest 63 % time of the press test ``hal_sim.world.stiffness.measure_backoff`` on that object
+#:   with the pipeline's time constant (drops of 0.5 and 1 N onto its F_r and F_r + 1 N; measured 31 ms metal,
+#:   33 ms hard, 40 ms medium, 63 ms soft bottle, 0.20 s sponge, whose fingertip slides back up the foam against
+#:   friction). The margin covers the fingertip lever's load dependence (±2 % of the calibrated lever: tip
+#:   friction, see SIM_HAND_MOMENT_ARMS_M), i.e. 0.08 N at 4 N.
+#: - The settle window, [t_id, t_id + T_b·ln(E0/CEILING_MARGIN_N)) (empty when E0 <= the margin), where the
+#:   envelope's decaying term is above the margin: the adaptive force also stays at or under the paired
+#:   fixed-gain trial's peak over the same interval + FIXED_GAIN_MARGIN_N.
 CEILING_MARGIN_N = 0.1
 FIXED_GAIN_MARGIN_N = 0.01
 
@@ -275,6 +282,7 @@ class GraspReport:
     )  # device faults, bad targets/forces, physics divergences summed (non-zero)
 
     readings: dict = field(default_factory=dict)  # reading name -> {"k0", "phase", "grasp", "ratios", "acceptance"}
+    backoff_s: dict = field(default_factory=dict)  # grasped object -> its back-off time (s), adaptive runs only
     sensitivity: dict = field(default_factory=dict)  # see run_sensitivity
 
     def to_json(self) -> dict:
@@ -355,7 +363,13 @@ def run_experiment(settings: Settings | None = None, progress=None) -> GraspRepo
         "trials_per_s": n_trials / wall if wall > 0 else math.inf,
         "realtime_factor": sim_s / wall if wall > 0 else math.inf,
     }
-    return GraspReport(settings, grasp, identification, trials, ident_trials, online, timing, faults)
+    tc = setup.pipeline.impedance.ceiling_time_constant_s
+    backoff = (
+        {o: ceiling_backoff_s(o, identification[o]["F_r"], tc) for o in settings.grasp_objects}
+        if "adaptive" in settings.modes
+        else {}
+    )
+    return GraspReport(settings, grasp, identification, trials, ident_trials, online, timing, faults, backoff_s=backoff)
 
 
 def _run_job(job):
@@ -594,33 +608,76 @@ def spread(values, ddof: int) -> float | None:
 
 
 # ---------------------------------------------------------------------------------------------- checks
-def ceiling_excess_N(trial) -> float:
-    """Largest fingertip force minus F_r from ``CEILING_SETTLE_S`` after identification to the trial's end
-    (NaN if the trial never identified)."""
+def identification_excess_N(trial):
+    """(5,) how far over F_r each fingertip pressed when identification closed (the force the identifying step
+    read; 0 for a finger under F_r), or None if the trial never identified."""
+    import numpy as np
+
+    if trial.identification is None:
+        return None
+    i = int(np.searchsorted(trial.t, trial.identified_at_s + 1e-9)) - 1  # the last sample observable by then
+    return np.maximum(trial.force[max(i, 0)] - trial.F_r, 0.0)
+
+
+def ceiling_backoff_s(obj: str, f_r: float, time_constant_s: float) -> float:
+    """The object's back-off time (s): the slowest 63 % time of the index-fingertip press test
+    (``hal_sim.world.stiffness.measure_backoff``) when its torque falls 0.5 or 1 N·r onto F_r or F_r + 1 N
+    first order with the ceiling's time constant: how fast a finger over F_r can come down on this object."""
+    from teleimpedance.hal_sim.world.stiffness import measure_backoff
+
+    return max(
+        measure_backoff(obj, f_r + level + drop, f_r + level, time_constant_s).t63_s
+        for level in (0.0, 1.0)
+        for drop in (0.5, 1.0)
+    )
+
+
+def settle_s(trial, backoff_s: float) -> float:
+    """How long after identification the ceiling envelope's decaying term E0·exp(−t/backoff_s) stays above the
+    margin, for the finger that was furthest over F_r (0 if none was over by more than the margin; NaN if the
+    trial never identified)."""
+    e0 = identification_excess_N(trial)
+    if e0 is None:
+        return math.nan
+    worst = float(e0.max())
+    return backoff_s * math.log(worst / CEILING_MARGIN_N) if worst > CEILING_MARGIN_N else 0.0
+
+
+def ceiling_excess_N(trial, backoff_s: float) -> float:
+    """Largest fingertip force minus its ceiling envelope F_r + E0·exp(−(t − t_id)/backoff_s), from
+    identification to the trial's end (the bound: at most CEILING_MARGIN_N; NaN if the trial never identified)."""
+    import numpy as np
+
+    e0 = identification_excess_N(trial)
+    if e0 is None:
+        return math.nan
+    after = trial.t >= trial.identified_at_s
+    if not after.any():
+        return math.nan
+    decay = np.exp(-(trial.t[after] - trial.identified_at_s) / backoff_s)
+    envelope = trial.F_r + decay[:, None] * e0[None, :]
+    return float((trial.force[after] - envelope).max())
+
+
+def pre_ceiling_peak_N(trial, backoff_s: float) -> float:
+    """Largest fingertip force from the trial's start to the end of the settle window after identification
+    (``settle_s``): where the force is not yet within F_r + 2·margin (NaN if the trial never identified)."""
     if trial.identification is None:
         return math.nan
-    after = trial.t >= trial.identified_at_s + CEILING_SETTLE_S
-    return float(trial.force[after].max() - trial.F_r) if after.any() else math.nan
+    return float(trial.force[trial.t <= trial.identified_at_s + settle_s(trial, backoff_s)].max())
 
 
-def pre_ceiling_peak_N(trial) -> float:
-    """Largest fingertip force from the trial's start to ``CEILING_SETTLE_S`` after identification: the interval
-    the F_r ceiling does not cover (NaN if the trial never identified)."""
-    if trial.identification is None:
-        return math.nan
-    return float(trial.force[trial.t < trial.identified_at_s + CEILING_SETTLE_S].max())
-
-
-def fixed_gain_excess_N(adaptive, fixed) -> float:
+def fixed_gain_excess_N(adaptive, fixed, backoff_s: float) -> float:
     """How far the adaptive trial's force rises above the paired fixed-gain trial's before the F_r ceiling holds:
     the largest sample difference before identification (0 when the traces are identical), or, in the settle
-    interval, the adaptive peak minus the fixed-gain peak over it, whichever is larger (NaN if not identified)."""
+    window (``settle_s``), the adaptive peak minus the fixed-gain peak over it, whichever is larger (NaN if not
+    identified)."""
     if adaptive.identification is None:
         return math.nan
     n = min(adaptive.t.size, fixed.t.size)
     t = adaptive.t[:n]
     before = t < adaptive.identified_at_s
-    settle = ~before & (t < adaptive.identified_at_s + CEILING_SETTLE_S)
+    settle = ~before & (t < adaptive.identified_at_s + settle_s(adaptive, backoff_s))
     excess = float((adaptive.force[:n][before] - fixed.force[:n][before]).max()) if before.any() else 0.0
     if settle.any():
         excess = max(excess, float(adaptive.force[:n][settle].max() - fixed.force[:n][settle].max()))
@@ -641,18 +698,18 @@ def orderings(report: GraspReport) -> dict[str, bool]:
         all(g[m][a]["mean_N"] < g[m][b]["mean_N"] for a, b in itertools.pairwise(objs)) for m in modes
     )
     if "adaptive" in g:
-        excess = [ceiling_excess_N(r) for o in objs for r in report.trials[("adaptive", o)]]
+        excess = [ceiling_excess_N(r, report.backoff_s[o]) for o in objs for r in report.trials[("adaptive", o)]]
         out[
-            f"adaptive force never above F_r + {CEILING_MARGIN_N:g} N from {CEILING_SETTLE_S * 1e3:g} ms after "
-            "identification"
+            f"adaptive force never above F_r + {CEILING_MARGIN_N:g} N + E0·exp(−t/T_b) after identification "
+            "(E0: how far over F_r the finger was then; T_b: the object's back-off time)"
         ] = all(e <= CEILING_MARGIN_N for e in excess)
         if "fixed" in g:
             paired = [
-                fixed_gain_excess_N(a, f)
+                fixed_gain_excess_N(a, f, report.backoff_s[o])
                 for o in objs
                 for a, f in zip(report.trials[("adaptive", o)], report.trials[("fixed", o)], strict=True)
             ]
-            out[f"before that, adaptive force never above the fixed gain's + {FIXED_GAIN_MARGIN_N:g} N"] = all(
+            out[f"until then, adaptive force never above the fixed gain's + {FIXED_GAIN_MARGIN_N:g} N"] = all(
                 e <= FIXED_GAIN_MARGIN_N for e in paired
             )
     ident = [report.identification[o] for o in ALL_OBJECTS]
@@ -880,10 +937,20 @@ def print_report(report: GraspReport, console) -> None:
         )
     console.print(ident)
     if "adaptive" in report.grasp:
-        over = {o: max(pre_ceiling_peak_N(r) - r.F_r for r in report.trials[("adaptive", o)]) for o in objs}
+        backoff = report.backoff_s
+        over = {o: max(pre_ceiling_peak_N(r, backoff[o]) - r.F_r for r in report.trials[("adaptive", o)]) for o in objs}
         console.print(
-            "adaptive peak force before the F_r ceiling holds (fixed-gain phase), largest over the trials: "
-            + ", ".join(f"{o.replace('_', ' ')} F_r {v:+.2f} N" for o, v in over.items())
+            "adaptive peak force before the F_r ceiling holds (fixed-gain phase and settle window), largest over "
+            "the trials: " + ", ".join(f"{o.replace('_', ' ')} F_r {v:+.2f} N" for o, v in over.items())
+        )
+        e0 = {o: max(float(identification_excess_N(r).max()) for r in report.trials[("adaptive", o)]) for o in objs}
+        settle = {o: max(settle_s(r, backoff[o]) for r in report.trials[("adaptive", o)]) for o in objs}
+        console.print(
+            "back-off time T_b (press test), largest E0 (over F_r when identification closed) and settle window: "
+            + ", ".join(
+                f"{o.replace('_', ' ')} {backoff[o] * 1e3:.0f} ms, {e0[o]:+.2f} N, {settle[o] * 1e3:.0f} ms"
+                for o in objs
+            )
         )
     print_ratios(table2_ratios(report.grasp), console, "Table 2 ratios")
     for claim, ok in orderings(report).items():

@@ -30,9 +30,11 @@ from teleimpedance.runtime.apps.experiments.grasp import (
     Settings,
     ceiling_excess_N,
     fixed_gain_excess_N,
+    identification_excess_N,
     orderings,
     pre_ceiling_peak_N,
     run_experiment,
+    settle_s,
     trial_setup,
 )
 from teleimpedance.runtime.apps.experiments.grasp_trial import run_trial
@@ -124,11 +126,17 @@ def test_stabilised_window_is_stable(report):
 
 
 def test_adaptive_force_never_exceeds_F_r_plus_margin(report):
+    """From identification on, under the envelope F_r + margin + E0·exp(−t/T_b), T_b the object's back-off time
+    (the press test's). Before issue #17's second part this read "F_r + margin from 50 ms after identification":
+    the feeling operator has fingers up to 0.69 N over F_r when identification closes (hard bottle, 10 trials),
+    and a finger comes off a wall no faster than the wall lets it; the envelope states how long, from how far
+    over F_r the finger was (test_the_two_trials_...)."""
     for obj in GRASP_OBJECTS:
         for r in report.trials[("adaptive", obj)]:
             assert r.identification is not None
             assert F_R_RANGE_N[0] <= r.F_r <= F_R_RANGE_N[1]
-            assert ceiling_excess_N(r) <= CEILING_MARGIN_N, (obj, r.trial, ceiling_excess_N(r))
+            excess = ceiling_excess_N(r, report.backoff_s[obj])
+            assert excess <= CEILING_MARGIN_N, (obj, r.trial, excess)
             # and the settled force of every finger is at or under F_r within 3 % (the fingertip lever's load and
             # pose dependence, SIM_HAND_MOMENT_ARMS_M). Before issue #17 this read F_r + 1e-3: the scripted
             # operator's fingers settled under the ceiling; the feeling operator presses on to its grip force, so
@@ -140,9 +148,9 @@ def test_adaptive_force_never_exceeds_F_r_plus_margin(report):
 
 
 def test_before_the_ceiling_holds_adaptive_force_is_the_fixed_gain_force(report):
-    """The interval the F_r ceiling does not cover (start → identification + CEILING_SETTLE_S): before
+    """The interval the F_r ceiling does not cover (start → identification + settle window): before
     identification the adaptive trial *is* the paired fixed-gain trial (same draw, same gain: identical force
-    trace); in the settle interval its peak stays within FIXED_GAIN_MARGIN_N of the fixed-gain peak. Its peak
+    trace); in the settle window its peak stays within FIXED_GAIN_MARGIN_N of the fixed-gain peak. Its peak
     is not bounded by F_r: on the stiff objects the fixed gain presses harder than the F_r it identifies."""
     excess_over_f_r = {}
     for obj in GRASP_OBJECTS:
@@ -151,16 +159,102 @@ def test_before_the_ceiling_holds_adaptive_force_is_the_fixed_gain_force(report)
             before = a.t < a.identified_at_s
             assert before.sum() > 1000  # contact ~1.2 s, identified 1 s later
             np.testing.assert_array_equal(a.force[before], f.force[before])
-            assert fixed_gain_excess_N(a, f) <= FIXED_GAIN_MARGIN_N, (obj, a.trial, fixed_gain_excess_N(a, f))
-            assert pre_ceiling_peak_N(a) >= a.force[before].max()
-            excess_over_f_r[obj] = max(excess_over_f_r.get(obj, -math.inf), pre_ceiling_peak_N(a) - a.F_r)
+            t_b = report.backoff_s[obj]
+            assert fixed_gain_excess_N(a, f, t_b) <= FIXED_GAIN_MARGIN_N, (obj, a.trial, fixed_gain_excess_N(a, f, t_b))
+            assert pre_ceiling_peak_N(a, t_b) >= a.force[before].max()
+            excess_over_f_r[obj] = max(excess_over_f_r.get(obj, -math.inf), pre_ceiling_peak_N(a, t_b) - a.F_r)
     # what the documented bound is about: the hard bottle's fixed-gain phase goes well over its F_r. (Before issue
     # #17 the sponge's stayed under its F_r; the feeling operator squeezes the sponge to its grip force during the
     # identification window, a few hundredths of a newton over the F_r it leads to: now only "less than the hard
     # bottle's" holds.)
     assert excess_over_f_r["hard_bottle"] > CEILING_MARGIN_N, excess_over_f_r
     assert excess_over_f_r["sponge"] < excess_over_f_r["hard_bottle"], excess_over_f_r
-    assert f"before that, adaptive force never above the fixed gain's + {FIXED_GAIN_MARGIN_N:g} N" in orderings(report)
+    assert f"until then, adaptive force never above the fixed gain's + {FIXED_GAIN_MARGIN_N:g} N" in orderings(report)
+
+
+def _ceiling_trials(obj: str, trial: int, time_constant_s: float | None = None):
+    """The adaptive and the paired fixed-gain trial of the default settings (the feeling operator), cut 0.6 s
+    after identification (a trial is a pure function of its settings: cutting it changes nothing before);
+    ``time_constant_s`` replaces the pipeline's ceiling time constant."""
+    setup = trial_setup(Settings())
+    setup = replace(setup, duration_s=2.7)
+    if time_constant_s is not None:
+        impedance = replace(setup.pipeline.impedance, ceiling_time_constant_s=time_constant_s)
+        setup = replace(setup, pipeline=replace(setup.pipeline, impedance=impedance))
+    return run_trial(obj, "adaptive", trial, setup), run_trial(obj, "fixed", trial, setup)
+
+
+@pytest.mark.parametrize("obj,trial", [("soft_bottle", 6), ("hard_bottle", 5)])
+def test_the_two_trials_that_broke_the_bounds_hold_them(report, obj, trial):
+    """The default 10-trial run broke both bounds in one trial each while the ceiling came on in one step: the
+    soft bottle's little finger, 0.46 N over F_r at identification, was still 0.107 N over F_r + 0 at +50 ms (a
+    τ ≈ 30 ms back-off: a finger comes off a soft wall no faster than the wall lets it); on the hard bottle the
+    torque dropped 0.7 N·r in one step, the fingertip left the wall for a millisecond (force 0) and struck it at
+    4.96 N, 0.27 N over the fixed-gain trial. With the first-order ceiling both stay under their bounds, and the
+    settle window grows with how far over F_r the finger was."""
+    a, f = _ceiling_trials(obj, trial)
+    t_b = report.backoff_s[obj]
+    after = a.t >= a.identified_at_s
+    assert after.sum() > 500
+    e0 = identification_excess_N(a)
+    assert e0.max() > 0.4  # these are the trials that start far over F_r
+    assert ceiling_excess_N(a, t_b) <= CEILING_MARGIN_N, ceiling_excess_N(a, t_b)
+    assert fixed_gain_excess_N(a, f, t_b) <= FIXED_GAIN_MARGIN_N, fixed_gain_excess_N(a, f, t_b)
+    assert settle_s(a, t_b) == pytest.approx(t_b * math.log(e0.max() / CEILING_MARGIN_N))
+    # no fingertip of the adaptive trial leaves its wall after identification, and none presses harder than it
+    # did when identification closed
+    in_contact = a.force[np.searchsorted(a.t, a.identified_at_s)] > 0.5
+    assert (a.force[after][:, in_contact] > 0.5).all()
+    start = a.force[np.searchsorted(a.t, a.identified_at_s + 1e-9) - 1]
+    assert (a.force[after] <= np.maximum(start, a.F_r) + 0.01).all()
+
+
+def test_the_ceiling_in_one_step_lifts_the_hard_bottles_fingertip_off(report):
+    """The root cause, kept visible: the same hard-bottle trial with the ceiling applied in one step (the
+    behaviour before) loses the little finger's contact right after identification and presses harder than the
+    fixed gain on its return."""
+    a, f = _ceiling_trials("hard_bottle", 5, time_constant_s=0.0)
+    window = (a.t >= a.identified_at_s) & (a.t < a.identified_at_s + 0.05)
+    assert a.force[window, 0].min() < 0.05  # contact lost
+    assert fixed_gain_excess_N(a, f, report.backoff_s["hard_bottle"]) > 0.2
+
+
+def test_the_back_off_times_are_the_press_tests_and_slower_on_softer_objects(report):
+    """T_b, the envelope's time constant, is each object's slowest 63 % time of the press test with the
+    pipeline's ceiling time constant (drops of 0.5 and 1 N onto its identified F_r and F_r + 1 N: the fingers'
+    operating points), never shorter than the ceiling's own time constant (a force cannot fall faster than the
+    torque that holds it), and longer the softer the object (its wall and the finger's damping set how fast the
+    force follows). With the time constant every fingertip stays on its wall and none presses harder than
+    before the fall, where one step lifts several off (measured: 8 of 20, on four of the five objects)."""
+    from teleimpedance.hal_sim.world.stiffness import measure_backoff
+
+    tc = trial_setup(Settings()).pipeline.impedance.ceiling_time_constant_s
+    assert set(report.backoff_s) == set(GRASP_OBJECTS)
+    lifted = []
+    for name in GRASP_OBJECTS:
+        f_r = report.identification[name]["F_r"]
+        t63 = []
+        for low in (f_r, f_r + 1.0):
+            for drop in (0.5, 1.0):
+                m = measure_backoff(name, low + drop, low, tc)
+                assert m.min_n > 0.5 and m.max_rise_n <= 0.0, m
+                assert m.end_n < m.start_n - 0.8 * drop, m
+                t63.append(m.t63_s)
+                if measure_backoff(name, low + drop, low, 0.0).min_n < 0.05:
+                    lifted.append((name, low + drop, low))
+        assert report.backoff_s[name] == max(t63)
+    t_b = [report.backoff_s[o] for o in GRASP_OBJECTS]  # sponge, soft bottle, hard bottle
+    assert t_b[0] > t_b[1] > t_b[2] > tc, t_b
+    assert len(lifted) >= 2, lifted  # in one step, on the hard and the soft bottle
+
+
+@pytest.mark.parametrize("obj,trial", [("soft_bottle", 6), ("hard_bottle", 5)])
+def test_the_envelope_catches_a_ceiling_three_times_slower(report, obj, trial):
+    """The bound is not a loosened test: with the pipeline's ceiling falling at 0.1 s instead of 30 ms, both
+    trials that start far over F_r leave the envelope of their object's back-off time (measured: +0.18 N soft,
+    +0.27 N hard bottle, against +0.06 / +0.05 N at 30 ms; the bound is +0.1 N)."""
+    a, _ = _ceiling_trials(obj, trial, time_constant_s=0.1)
+    assert ceiling_excess_N(a, report.backoff_s[obj]) > CEILING_MARGIN_N
 
 
 def test_one_trial_has_no_spread_null_in_json_na_in_the_table(report):
@@ -183,6 +277,7 @@ def test_one_trial_has_no_spread_null_in_json_na_in_the_table(report):
             o: {"F_r": (v["F_r"][0], None), "K_r": (v["K_r"][0], None)} for o, v in report.online_identification.items()
         },
         timing=report.timing,
+        backoff_s=report.backoff_s,
     )
     assert json.loads(json.dumps(one.to_json()))["grasp"]["fixed"]["sponge"]["std_N"] is None
     buf = io.StringIO()
