@@ -4,10 +4,13 @@ What must hold: :func:`measure_stiffness` presses an object with the index finge
 static torques and fits force over indentation, where the indentation is measured from the fingertip's
 *geometry* (how far the fingertip surface has gone past the undeformed wall surface, a caliper's reading), not
 from the wall spring. So it measures the spring and the contact compliance in series, as a real rig would.
+:func:`measure_backoff` lowers the pressing torque first order and records how fast the fingertip force
+follows and whether the fingertip leaves the wall (docs/algorithms.md, "Force ceiling").
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -113,8 +116,6 @@ def measure_backoff(
     static force, the wall's and the finger's damping over the wall's stiffness set how fast the force gets
     there, and a torque that falls faster than the wall can follow lifts the fingertip off it.
     """
-    import math
-
     world = SimWorld(name)
     index = world.hand_actuators[3]
     world.data.ctrl[:] = 0.0
