@@ -7,11 +7,15 @@ How a run goes (one *tick* per base period):
 2. If the wake-up is a whole period or more late (the OS held us), the missed ticks are skipped: they are
    counted in ``missed_deadlines``/``skipped_periods`` and the tick index jumps so rate groups stay on the
    time grid.
-3. Run every task that is due, in the order they were added. A task added with ``rate_hz = base / d`` is due
-   every ``d`` ticks; it gets the tick's time and its *measured* period (time since its previous run).
+3. Run every task that is due, in the order they were added. A task added with ``rate_hz = base / d`` and
+   ``phase = p`` (``0 <= p < d``) is due on the ticks whose index ``k`` has ``k % d == p``; it gets the tick's
+   time and its *measured* period (time since its previous run). Phases let slow groups share no tick
+   (:mod:`.rate_groups` assigns them); they never change the order of the tasks within a tick.
 4. Run the hooks (``fn(now_ns)``) in order: the lockstep simulator step goes here, exactly once per tick.
-5. Next deadline = previous + period. If the tick's work ended after that deadline (an overrun), whole periods
-   are skipped until the next deadline lies in the future, and counted; the grid never shifts.
+5. Next deadline = previous + period + the grid shift requested during the tick (:meth:`Scheduler.shift_grid`:
+   at most ``max_grid_step_ns`` either way per tick, and never so early that the deadline is already past). If
+   the tick's work ended after that deadline (an overrun), whole periods are skipped until the next deadline
+   lies in the future, and counted; an overrun never shifts the grid.
 
 On a :class:`~teleimpedance.runtime.clock.VirtualClock`, sleeping jumps to the deadline, so the loop runs as
 fast as the tasks allow and is deterministic (tests make a task "take time" with ``clock.advance``).
@@ -60,6 +64,7 @@ class _Entry:
     task: Task
     divisor: int
     timing: TaskTiming
+    phase: int = 0
     next_due: int = 0
     last_start: int | None = None
 
@@ -75,6 +80,9 @@ class LoopCounters:
     gc_collections: int = 0  # collections run in slack time
     gc_full_collections: int = 0  # of those, collections of generation 1 or 2 (cycles that outlived gen 0)
     gc_overruns: int = 0  # of the overruns, those a slack-time collection caused (it ran past the deadline)
+    grid_shifts: int = 0  # ticks whose next deadline was moved by shift_grid
+    grid_shift_ns: int = 0  # the sum of those moves (the grid's offset from start + k·period)
+    grid_shift_clamped: int = 0  # requests cut to max_grid_step_ns, or so the next deadline stays ahead
     start_ns: int = 0
     first_wake_ns: int = 0
     last_wake_ns: int = 0
@@ -97,7 +105,10 @@ class Scheduler:
         gc_policy: GcPolicy = "slack",
         gc_slack_ns: int = 300_000,
         name: str = "loop",
+        max_grid_step_ns: int | None = None,
     ) -> None:
+        """``max_grid_step_ns``: the most :meth:`shift_grid` moves one deadline (default a twentieth of the
+        period)."""
         if rate_hz <= 0:
             raise ValueError("rate_hz must be > 0")
         if gc_policy not in GC_POLICIES:  # anything else would silently run as "disabled"
@@ -108,6 +119,13 @@ class Scheduler:
         self.gc_policy: GcPolicy = gc_policy
         self.gc_slack_ns = int(gc_slack_ns)
         self.name = name
+        self.max_grid_step_ns = self.period_ns // 20 if max_grid_step_ns is None else int(max_grid_step_ns)
+        if not 0 <= self.max_grid_step_ns < self.period_ns:
+            raise ValueError(f"max_grid_step_ns must be in [0, period {self.period_ns} ns), got {max_grid_step_ns}")
+        #: The running tick's base-period index and deadline (read by tasks, e.g. to count rate groups on the grid).
+        self.tick_index = 0
+        self.tick_deadline_ns = 0
+        self._shift_ns = 0  # the shift requested during the running tick
         self._entries: list[_Entry] = []
         self._hooks: list[Callable[[int], None]] = []
         self._devices: list[SafeStoppable] = []
@@ -121,9 +139,15 @@ class Scheduler:
 
     # ---------------------------------------------------------------- building
     def add_task(
-        self, task: Task | Callable[[int, float], None], rate_hz: float | None = None, name: str | None = None
+        self,
+        task: Task | Callable[[int, float], None],
+        rate_hz: float | None = None,
+        name: str | None = None,
+        *,
+        phase: int = 0,
     ) -> Task:
-        """Add ``task`` to the end of the tick order, at ``rate_hz`` (an integer divisor of the base rate).
+        """Add ``task`` to the end of the tick order, at ``rate_hz`` (an integer divisor ``d`` of the base rate),
+        on the ticks ``k`` with ``k % d == phase`` (``0 <= phase < d``, else ``ValueError``).
 
         ``task`` is a :class:`Task` or a plain function ``fn(now_ns, period_s)`` (named ``name``, else after the
         function); anything else is a ``TypeError`` here, not a failure on the first tick.
@@ -140,10 +164,34 @@ class Scheduler:
             raise ValueError(
                 f"task {task.name!r}: rate {rate:g} Hz is not the base rate {self.rate_hz:g} Hz divided by an integer"
             )
+        d = round(divisor)
+        if isinstance(phase, bool) or not isinstance(phase, int) or not 0 <= phase < d:
+            raise ValueError(f"task {task.name!r}: phase {phase!r} is not an integer in [0, {d}) (its divisor {d})")
         if any(e.task.name == task.name for e in self._entries):
             raise ValueError(f"a task named {task.name!r} is already scheduled")
-        self._entries.append(_Entry(task, round(divisor), TaskTiming(task.name, rate)))
+        self._entries.append(_Entry(task, d, TaskTiming(task.name, rate), phase, phase))
         return task
+
+    def shift_grid(self, delta_ns: int) -> int:
+        """Move the next deadline (and the whole grid after it) by ``delta_ns``; returns what was accepted.
+
+        Requests of one tick add up; the total is cut to ``±max_grid_step_ns`` here (counted in
+        ``grid_shift_clamped``) and, for an earlier deadline, again when the tick ends so the deadline stays
+        ahead of the tick's end. Call it from the loop thread (a task): it is applied when the tick ends.
+        """
+        want = self._shift_ns + int(delta_ns)
+        limit = self.max_grid_step_ns
+        got = max(-limit, min(limit, want))
+        if got != want:
+            self.counters.grid_shift_clamped += 1
+        accepted = got - self._shift_ns
+        self._shift_ns = got
+        return accepted
+
+    @property
+    def grid_offset_ns(self) -> int:
+        """How far the grid has been moved from ``start + k·period`` so far."""
+        return self.counters.grid_shift_ns
 
     def add_hook(self, fn: Callable[[int], None]) -> None:
         """Call ``fn(now_ns)`` once per tick after the tasks (e.g. advance a lockstep simulator)."""
@@ -207,6 +255,7 @@ class Scheduler:
         c.start_ns = start_ns
         end_ns = None if duration_s is None else start_ns + round(duration_s * 1e9)
         deadline = start_ns
+        grid0 = start_ns  # start_ns + every grid shift so far: deadline = grid0 + index·period
         index = 0  # base-period index of the current deadline
         last_wake = None
         self.running = True
@@ -238,6 +287,8 @@ class Scheduler:
                     c.first_wake_index = index
                 last_wake = wake
                 late = wake - deadline  # after a skip, lateness against this tick's own deadline
+                self.tick_index = index
+                self.tick_deadline_ns = deadline
                 fit[0] += 1
                 fit[1] += index
                 fit[2] += late
@@ -255,7 +306,7 @@ class Scheduler:
                         timing.period.record(d)
                         period_s = d * 1e-9
                     e.last_start = wake
-                    timing.lateness.record(wake - (start_ns + e.next_due * period))
+                    timing.lateness.record(wake - (grid0 + e.next_due * period))
                     t0 = exec_now()
                     try:
                         e.task.step(wake, period_s)
@@ -295,6 +346,17 @@ class Scheduler:
                 c.last_wake_index = index
                 deadline += period
                 index += 1
+                shift = self._shift_ns
+                if shift:
+                    self._shift_ns = 0
+                    if shift < 0 and deadline + shift <= end:  # never into the past: as early as still ahead
+                        shift = min(0, end + 1 - deadline)
+                        c.grid_shift_clamped += 1
+                    if shift:
+                        deadline += shift
+                        grid0 += shift
+                        c.grid_shifts += 1
+                        c.grid_shift_ns += shift
                 if end >= deadline:  # overrun: skip whole periods, never shift the grid
                     k = (end - deadline) // period + 1
                     c.overruns += 1
@@ -392,6 +454,8 @@ class Scheduler:
             "gc_collections": c.gc_collections,
             "gc_full_collections": c.gc_full_collections,
             "gc_overruns": c.gc_overruns,
+            "grid_shifts": c.grid_shifts,
+            "grid_shift_us": c.grid_shift_ns * 1e-3,
             "drift_ppm": self.drift_ppm(),
             "stop_reason": c.stop_reason,
             "tick": self.tick_timing.snapshot(),
