@@ -150,7 +150,9 @@ class ContactFeedback:
     """Follower-side task: the hand result → :class:`HandFeedback` on ``feedback`` (module docstring).
 
     Must run every tick of the hand task (each result's events are seen once). ``feedback`` is written on the
-    tick a pulse starts and every ``every`` ticks.
+    tick a pulse starts and once every ``every`` ticks: on the ticks ``k`` with ``k % every == phase``, ``k``
+    from ``tick()`` (a scheduler's tick index, so the writes keep their slot when ticks are skipped, and a write
+    whose tick was skipped happens on the next tick) or, without it, counted by the steps.
     """
 
     def __init__(
@@ -159,13 +161,20 @@ class ContactFeedback:
         params: VibrotactileParams | None = None,
         *,
         every: int = 1,
+        phase: int = 0,
+        tick: Callable[[], int] | None = None,
         name: str = "contact_feedback",
     ) -> None:
         if every < 1:
             raise ValueError("every must be >= 1 tick")
+        if not 0 <= phase < every:
+            raise ValueError(f"phase must be in [0, every = {every}), got {phase}")
         self.name = name
         self.trigger = VibrotactileTrigger(params)
         self.every = every
+        self.phase = phase
+        self.tick = tick
+        self._slot = -1  # the newest slot a periodic write was due in: (k - phase) // every
         self._result = result.reader()
         self._newest: HandStepResult | None = None
         self._ticks = 0
@@ -193,8 +202,12 @@ class ContactFeedback:
                     self._duration[i] = p.duration_s
                     self._onset[i] = ev.time_ns
                     pulse = True
-        due = self._ticks % self.every == 0
+        k = self._ticks if self.tick is None else self.tick()
         self._ticks += 1
+        slot = (k - self.phase) // self.every
+        due = slot > self._slot
+        if due:
+            self._slot = slot
         if pulse or due:
             self.feedback.write(self._snapshot(), now_ns)
 

@@ -247,8 +247,8 @@ class ArmMasterDaemon(Daemon):
         rate = every(base_hz, self.tc.command_rate_hz, "transport.command_rate_hz")
         return [
             (FunctionTask("link", self.link_step), None),
-            (self.luo, rate),
-            (FunctionTask("teleimpedance", self.teleimpedance_step), rate),
+            (self.luo, rate, "command"),  # one group: teleimpedance reads luo's stiffness on the same tick
+            (FunctionTask("teleimpedance", self.teleimpedance_step), rate, "command"),
         ]
 
     # ------------------------------------------------------------------ tasks

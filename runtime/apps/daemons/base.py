@@ -22,6 +22,7 @@ from teleimpedance.runtime.apps.daemons.common import EventOut, Recent, StatusWr
 from teleimpedance.runtime.apps.daemons.link import LinkService
 from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus, StatusReporter, Windows
 from teleimpedance.runtime.apps.daemons.supervisor import DeviceSupervisor
+from teleimpedance.runtime.rate_groups import RateGroup, assign_phases
 from teleimpedance.runtime.scheduler import Scheduler
 from teleimpedance.runtime.task import FunctionTask, Task
 from teleimpedance.runtime.transport.latency import summary_ms
@@ -67,6 +68,8 @@ class Daemon(ABC):
         self.work = self.windows.add(Recent(1000), 99)  # first task's start → end of the control task, ns
         self.scheduler: Scheduler | None = None
         self.reporter: StatusReporter | None = None
+        self.rate_groups: list[RateGroup] = []  # the slow groups, as :meth:`attach` placed them
+        self.phases: dict[str, int] = {}
         self._tick_start = 0
 
     def _open_link(self, *synced: Inlet) -> LinkService:
@@ -77,15 +80,19 @@ class Daemon(ABC):
 
     # ------------------------------------------------------------------ build
     def attach(self, scheduler: Scheduler) -> None:
-        """Add this daemon's tasks to ``scheduler`` (rates must divide its base rate)."""
+        """Add this daemon's tasks to ``scheduler`` (rates must divide its base rate), their slow groups at the
+        phases :func:`~teleimpedance.runtime.rate_groups.assign_phases` gives (:attr:`rate_groups`,
+        :attr:`phases`), so that no two slow groups share a tick where the divisors allow it.
+
+        A phase never changes the tick order: within a tick the tasks run in the order of :meth:`_tasks`, then
+        ``ping``, then ``status``; a task reading a port another writes on the same tick comes after it there.
+        """
         self.scheduler = scheduler
         base = scheduler.rate_hz
-        for task, rate_hz in self._tasks(base):
-            scheduler.add_task(task, rate_hz)
+        tasks = [(t[0], t[1], t[2] if len(t) > 2 else t[0].name) for t in self._tasks(base)]
         if self.tc.ping_rate_hz > 0:
-            scheduler.add_task(
-                FunctionTask("ping", self.link.ping_step), every(base, self.tc.ping_rate_hz, "transport.ping_rate_hz")
-            )
+            ping_hz = every(base, self.tc.ping_rate_hz, "transport.ping_rate_hz")
+            tasks.append((FunctionTask("ping", self.link.ping_step), ping_hz, "ping"))
         status_every = round(base / every(base, self.rig.scheduler.status_hz, "scheduler.status_hz"))
         self.reporter = StatusReporter(
             self.full_status,
@@ -96,13 +103,41 @@ class Daemon(ABC):
             status_every,
             base,
             self.t.bad_payloads,
+            tick=lambda: scheduler.tick_index,
         )
+        groups: dict[str, RateGroup] = {}
+        for _task, rate_hz, group in tasks:
+            divisor = 1 if rate_hz is None else round(base / rate_hz)
+            if divisor > 1:
+                if group in groups and groups[group].divisor != divisor:
+                    raise ValueError(f"tasks of rate group {group!r} run at different rates")
+                groups.setdefault(group, RateGroup(group, divisor))
+        for g in self._counted_groups(base):
+            groups[g.name] = g
+        groups["status"] = RateGroup("status", status_every, self.reporter.span)
+        self.rate_groups = list(groups.values())
+        self.phases = assign_phases(self.rate_groups)
+        for task, rate_hz, group in tasks:
+            slow = rate_hz is not None and round(base / rate_hz) > 1
+            scheduler.add_task(task, rate_hz, phase=self.phases[group] if slow else 0)
+        self.reporter.phase = self.phases["status"]
         scheduler.add_task(self.reporter)
+        self._place_counted_groups(self.phases, lambda: scheduler.tick_index)
         scheduler.attach_devices(self.devices.devices)
 
+    def _counted_groups(self, base_hz: float) -> list[RateGroup]:
+        """Slow work inside every-tick tasks that counts its own slots (placed with the scheduler's groups)."""
+        return []
+
+    def _place_counted_groups(self, phases: dict[str, int], tick: Callable[[], int]) -> None:
+        """Give the :meth:`_counted_groups` their phases and the scheduler's tick index."""
+        return None
+
     @abstractmethod
-    def _tasks(self, base_hz: float) -> list[tuple[Task, float | None]]:
-        """The daemon's own ``(task, rate_hz or None for every tick)``, in tick order, before ping and status."""
+    def _tasks(self, base_hz: float) -> list:
+        """The daemon's own ``(task, rate_hz or None for every tick[, rate group])``, in tick order, before ping
+        and status. Tasks of one rate group (default: the task's name) share their phase, so they stay on one
+        tick in this order."""
 
     def begin_tick(self, period_s: float) -> None:
         """First thing of the first task: the tick's start (for ``work``) and its measured period."""

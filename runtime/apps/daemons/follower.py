@@ -21,6 +21,10 @@ The grasp experiment and HIL run the same ``hand`` and ``contact_feedback`` obje
 instead of the link.
 
 What must hold:
+- Tick order: ``link`` before ``hand`` (the target and the mode are this tick's), ``hand`` before
+  ``contact_feedback`` and ``state`` (they read its ports), ``contact_feedback`` before ``feedback`` (which sends
+  what it wrote this tick). The slow groups (``state``, the periodic ``feedback`` write, ``ping``, the status job)
+  sit on their own ticks (:meth:`~.base.Daemon.attach`); a phase only picks the tick, never the order in it.
 - Only the loop thread runs Python; nothing here blocks; a bad payload is counted and dropped; a hand that
   fails puts the follower in mode ``error`` (its safe action runs) and the loop keeps publishing.
 - The hand is in its safe state (``[follower] safe_mode``) within timeout + one tick of the newest command;
@@ -46,6 +50,7 @@ from teleimpedance.runtime.apps.daemons.safety import FollowerSafety
 from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus
 from teleimpedance.runtime.hal import DexterousHand
 from teleimpedance.runtime.ports import Mode
+from teleimpedance.runtime.rate_groups import RateGroup
 from teleimpedance.runtime.task import FunctionTask
 from teleimpedance.runtime.transport import wire
 from teleimpedance.runtime.transport.watchdog import CommandWatchdog
@@ -215,6 +220,14 @@ class FollowerDaemon(Daemon):
             (FunctionTask("state", self.state_step), every(base_hz, self.tc.state_rate_hz, "transport.state_rate_hz")),
             (FunctionTask("feedback", self.feedback_step), None),
         ]
+
+    def _counted_groups(self, base_hz: float) -> list[RateGroup]:
+        every_ticks = self.contact_feedback.every
+        return [RateGroup("feedback", every_ticks)] if every_ticks > 1 else []
+
+    def _place_counted_groups(self, phases: dict[str, int], tick: Callable[[], int]) -> None:
+        self.contact_feedback.phase = phases.get("feedback", 0)
+        self.contact_feedback.tick = tick
 
     # ------------------------------------------------------------------ tasks
     def state_step(self, now: int, period_s: float) -> None:

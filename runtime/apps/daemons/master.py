@@ -19,7 +19,9 @@ The grasp experiment runs the same ``glove`` and ``haptics`` objects, wired to t
 
 What must hold: nothing blocks the loop; a glove that fails stops the commands (the follower's watchdog then
 makes the hand safe) and the master reports mode ``error`` (:class:`~.master_authority.MasterAuthority`); on
-stop the glove gets its safe command (brakes released, no vibration).
+stop the glove gets its safe command (brakes released, no vibration). Tick order: ``link`` before ``haptics``
+(it writes the feedback port ``haptics`` takes); ``glove`` (the command group, phase 0) sends from what it read
+itself. ``ping`` and the status job sit on ticks of their own (:meth:`~.base.Daemon.attach`).
 """
 
 from __future__ import annotations

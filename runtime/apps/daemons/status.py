@@ -160,7 +160,14 @@ class StatusReporter:
         every_ticks: int,
         rate_hz: float,
         bad_payloads: Callable[[], int],
+        *,
+        phase: int = 0,
+        tick: Callable[[], int] | None = None,
     ) -> None:
+        """A job starts on the ticks ``k`` with ``k % every_ticks == phase`` (``k`` from ``tick()``, the
+        scheduler's tick index, so the job keeps its slot after skipped ticks; else the steps are counted)."""
+        if not 0 <= phase < every_ticks:
+            raise ValueError(f"status phase {phase} is not in [0, {every_ticks})")
         self.status = status
         self.windows = windows
         self.outlet = outlet
@@ -170,20 +177,32 @@ class StatusReporter:
         self.rate_hz = rate_hz
         self.bad_payloads = bad_payloads
         self.skipped = 0
+        self.phase = phase
+        self.tick = tick
         self._ticks = 0
+        self._slot = -1  # the newest slot a job was due in: (k - phase) // every
         self._job: Iterator[None] | None = None
 
     def step(self, now: int, period_s: float) -> None:
         """Every tick: start a status job when one is due, advance the running one by one piece."""
-        due = self._ticks % self.every == 0
+        k = self._ticks if self.tick is None else self.tick()
         self._ticks += 1
+        slot = (k - self.phase) // self.every
+        due = slot > self._slot
         if due:
+            self._slot = slot
             if self._job is None:
                 self._job = self._pieces()
             else:
                 self.skipped += 1
         if self._job is not None and next(self._job, StopIteration) is StopIteration:
             self._job = None
+
+    @property
+    def span(self) -> int:
+        """The ticks one status job takes: one per window, the status and its message, then (with an output)
+        the text and the write."""
+        return len(self.windows.windows) + 1 + (2 if self.out is not None else 0)
 
     def _pieces(self) -> Iterator[None]:
         try:

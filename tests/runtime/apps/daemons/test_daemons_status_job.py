@@ -66,10 +66,11 @@ def test_each_tick_does_at_most_one_piece_of_a_status(monkeypatch, role, json_st
     run = {t: p for t, p in pieces.items() if t < 1000}  # the shutdown's events come after the run
     # a job every 200 ticks (5 Hz of 1 kHz): the windows one per tick, then the dict and message, then the
     # text, then the write; no tick does two pieces
-    assert [t for t, _ in sent] == [k * 200 + n_windows for k in range(5)]
+    phase = daemon.phases["status"]  # the status job's slot among the slow groups (rate_groups.assign_phases)
+    assert [t for t, _ in sent] == [k * 200 + phase + n_windows for k in range(5)]
     assert all(len(p) == 1 for p in run.values()), {t: p for t, p in run.items() if len(p) > 1}
     expected = ["window"] * n_windows + ["dict"] + (["json"] if json_status else []) + ["write"]
-    first_job = [run[t][0] for t in sorted(run) if t < 200]
+    first_job = [run[t][0] for t in sorted(run) if t < 200 + phase]
     assert first_job == expected
     assert n_windows == (4 if role == "follower" else 5)
     assert all(isinstance(m, wire.StatusMsg) and m.role == daemon.status().wire_role for _, m in sent)
