@@ -22,6 +22,7 @@ from teleimpedance.runtime.apps.daemons.common import EventOut, Recent, StatusWr
 from teleimpedance.runtime.apps.daemons.link import LinkService
 from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus, StatusReporter, Windows
 from teleimpedance.runtime.apps.daemons.supervisor import DeviceSupervisor
+from teleimpedance.runtime.phase_align import PhaseAligner
 from teleimpedance.runtime.rate_groups import RateGroup, assign_phases
 from teleimpedance.runtime.scheduler import Scheduler
 from teleimpedance.runtime.task import FunctionTask, Task
@@ -70,6 +71,7 @@ class Daemon(ABC):
         self.reporter: StatusReporter | None = None
         self.rate_groups: list[RateGroup] = []  # the slow groups, as :meth:`attach` placed them
         self.phases: dict[str, int] = {}
+        self.aligner: PhaseAligner | None = None  # a follower's, on the real clock with [scheduler] phase_align
         self._tick_start = 0
 
     def _open_link(self, *synced: Inlet) -> LinkService:
@@ -124,6 +126,10 @@ class Daemon(ABC):
         scheduler.add_task(self.reporter)
         self._place_counted_groups(self.phases, lambda: scheduler.tick_index)
         scheduler.attach_devices(self.devices.devices)
+        follower_link = getattr(self, "follower_link", None)
+        if follower_link is not None and self.rig.scheduler.phase_align and not getattr(scheduler.clock, "virtual", 0):
+            self.aligner = PhaseAligner(scheduler)
+            follower_link.align(self.aligner)
 
     def _counted_groups(self, base_hz: float) -> list[RateGroup]:
         """Slow work inside every-tick tasks that counts its own slots (placed with the scheduler's groups)."""
@@ -211,6 +217,9 @@ class Daemon(ABC):
         s["inlets"] = {i.key: i.snapshot() for i in self.t.inlets}
         s["published"] = self.published()
         s["pings_unanswered"] = self.link.pings_unanswered
+        s["rate_groups"] = self.phases
+        if self.aligner is not None:
+            s["phase_align"] = self.aligner.snapshot()
         return s
 
     def _latency_histograms(self) -> dict:

@@ -2,7 +2,8 @@
 
 :class:`FollowerLink` composes :class:`~.link.LinkService`, :class:`~.intake.CommandIntake` and
 :class:`~.safety.FollowerSafety` in that order each tick (pongs first, so an offset measured this tick already
-judges this tick's commands; the mode is decided before the device task runs), and reports the link's part of
+judges this tick's commands; the mode is decided before the device task runs), then, with an aligner
+(:meth:`FollowerLink.align`), moves the grid towards the commands' arrivals, and reports the link's part of
 the follower's state message and status.
 """
 
@@ -13,6 +14,8 @@ from collections.abc import Callable
 from teleimpedance.runtime.apps.daemons.intake import CommandIntake
 from teleimpedance.runtime.apps.daemons.link import LinkService
 from teleimpedance.runtime.apps.daemons.safety import FollowerSafety
+from teleimpedance.runtime.phase_align import PhaseAligner
+from teleimpedance.runtime.ports import Mode
 from teleimpedance.runtime.scheduler import Scheduler
 
 
@@ -30,12 +33,20 @@ class FollowerLink:
         self.intake = intake
         self.safety = safety
         self.begin_tick = begin_tick
+        self.aligner: PhaseAligner | None = None
+
+    def align(self, aligner: PhaseAligner) -> None:
+        """Let ``aligner`` see every accepted command and move the grid once a tick after the safety check."""
+        self.aligner = aligner
+        self.intake.on_command = aligner.on_command
 
     def step(self, now: int, period_s: float) -> None:
         self.begin_tick(period_s)
         self.safety.on_presence(self.link.serve(now), now)
         self.intake.take(now)
         self.safety.update(now)
+        if self.aligner is not None:  # never while the follower is not active (a safety action pending)
+            self.aligner.on_tick(hold=self.safety.mode != Mode.ACTIVE)
 
     def state_fields(self, applied_ns: int, scheduler: Scheduler | None) -> dict:
         """The fields every follower state message carries: mode, the newest command, link counters."""

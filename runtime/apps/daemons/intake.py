@@ -36,6 +36,8 @@ class CommandIntake(Generic[M, T]):
         self.command: M | None = None  # the newest accepted message
         self.seq = self.source_ns = self.recv_ns = 0
         self.cmd_age = Recent(512)
+        #: Called with the header stamp of every accepted command (the phase aligner), on the tick it is taken.
+        self.on_command: Callable[[int], None] | None = None
 
     def take(self, now: int) -> None:
         wd, pinger = self.wd, self.pinger
@@ -47,6 +49,8 @@ class CommandIntake(Generic[M, T]):
                 self.cmd_age.add(age)
             if wd.offer(r.header.source, r.header.seq, now, age):
                 newest = r
+                if self.on_command is not None:
+                    self.on_command(r.header.send_ns)
         pinger.set_peer(wd.seq.source)
         if newest is not None:
             msg = newest.msg
