@@ -126,7 +126,17 @@ def build_summary(
         "timing": {"follower": _timing_rows(follower), "master": _timing_rows(master)},
         "grasp": _grasp(follower),
         "follower": {
-            k: (follower or {}).get(k) for k in ("mode", "commands", "watchdog", "vibration_pulses", "bad_payloads")
+            k: (follower or {}).get(k)
+            for k in (
+                "mode",
+                "commands",
+                "watchdog",
+                "vibration_pulses",
+                "bad_payloads",
+                "loop",
+                "rate_groups",
+                "phase_align",
+            )
         },
         "master": {
             k: (master or {}).get(k)
