@@ -101,6 +101,35 @@ def check_number(label: str, value: object, low: float, high: float, *, low_open
         raise UsageError(f"{label} must be a finite number {span}{' ' + unit if unit else ''}, got {value!r}")
 
 
+def check_count(label: str, value: object, low: int, high: int) -> None:
+    """``value`` is an integer in [``low``, ``high``]: a number of trials, demos, nodes, workers. ``high`` is the
+    documented bound beyond which the command would run for days or exhaust memory (say it in the option's help)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise UsageError(f"{label} must be an integer from {low} to {high}, got {value!r}")
+
+
+#: Bounds of options that several commands share (each command's --help says the one it uses).
+#: Hidden nodes of an extreme learning machine (``--hidden``, ``--search``): its output weights solve an
+#: (n × L) least-squares problem over n ≈ 10⁴ samples; Kinect §6.3 searched 1..100 and found 12 best.
+MAX_HIDDEN_NODES = 2000
+#: ELM seeds per node count (``--seeds``): each is a full fit and reproduction.
+MAX_ELM_SEEDS = 100
+#: LWR bandwidth ϑ (``--bandwidth``), s²: at 10⁴ s² the kernel's σ is 100 s, wider than any demonstration (the
+#: sweep lasts about 10 s; Luo's ϑ is 2 s²), so the fit is one global line.
+MAX_BANDWIDTH_S2 = 1e4
+#: LLGMN components per motion (``--components``, M): the network has 6·M·H weights, and each component needs
+#: teacher patterns of its own (the chapter uses M = 2).
+MAX_LLGMN_COMPONENTS = 10
+
+
+def check_node_counts(label: str, counts: object) -> None:
+    """``counts`` is a non-empty list of ELM hidden-node counts, each 1..:data:`MAX_HIDDEN_NODES`."""
+    if not isinstance(counts, list | tuple) or not counts:
+        raise UsageError(f"{label} needs at least one node count, got {counts!r}")
+    for n in counts:
+        check_count(label, n, 1, MAX_HIDDEN_NODES)
+
+
 def check_output_dir(label: str, path: object) -> None:
     """``path`` names a folder that exists or can be created (not a file)."""
     from pathlib import Path

@@ -41,6 +41,8 @@ EXAMPLES = [
 ]
 
 PAPER_BEST_HIDDEN = 12
+#: Demonstrations (--demos): each is a simulated push-down (~3.3 s simulated); the ELM fits all their samples.
+MAX_DEMOS = 100
 JOINTS = ("base_yaw", "shoulder_pitch", "elbow_pitch")  # ≈ Baxter S0, S1, E1
 HOME = (0.0, -0.489957, 1.570796, 0.0, 0.489957, 0.0)
 
@@ -63,12 +65,18 @@ class Settings:
     keep: str | None = None
 
     def check(self) -> None:
-        if self.demos < 2:
-            raise ValueError("--demos must be >= 2")
-        if not self.hidden or min(self.hidden) < 1:
-            raise ValueError("--hidden needs positive node counts")
-        if self.seeds < 1:
-            raise ValueError("--seeds must be >= 1")
+        from teleimpedance.runtime.apps.usage import (
+            MAX_ELM_SEEDS,
+            check_count,
+            check_node_counts,
+            check_output_dir,
+        )
+
+        check_count("--demos", self.demos, 2, MAX_DEMOS)
+        check_node_counts("--hidden", self.hidden)
+        check_count("--seeds", self.seeds, 1, MAX_ELM_SEEDS)
+        if self.keep is not None:
+            check_output_dir("--keep", self.keep)
         if not 0 <= self.duration_spread < 0.5 or self.duration_s < 0.5:
             raise ValueError("the motion needs duration_s >= 0.5 s and a spread below 0.5")
 
@@ -265,13 +273,26 @@ def write_plots(report: dict, artefacts: dict, out_dir: Path) -> list[Path]:
 
 # ---------------------------------------------------------------------------------------------- CLI
 def add_arguments(p) -> None:
+    from teleimpedance.runtime.apps.usage import MAX_ELM_SEEDS, MAX_HIDDEN_NODES
+
     d = Settings()
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the report as JSON here")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write PNG plots into this folder")
-    p.add_argument("--demos", type=int, default=d.demos, help=f"push-down demonstrations (default {d.demos})")
+    p.add_argument(
+        "--demos", type=int, default=d.demos, help=f"push-down demonstrations, 2..{MAX_DEMOS} (default {d.demos})"
+    )
     p.add_argument("--seed", type=int, default=d.seed, help="demo variability seed")
-    p.add_argument("--hidden", type=int, nargs="+", default=None, metavar="L", help="node counts (default 1..100)")
-    p.add_argument("--seeds", type=int, default=d.seeds, help=f"ELM seeds per node count (default {d.seeds})")
+    p.add_argument(
+        "--hidden",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="L",
+        help=f"node counts, each 1..{MAX_HIDDEN_NODES} (default 1..100)",
+    )
+    p.add_argument(
+        "--seeds", type=int, default=d.seeds, help=f"ELM seeds per node count, 1..{MAX_ELM_SEEDS} (default {d.seeds})"
+    )
     p.add_argument("--keep", default=None, metavar="DIR", help="keep the joint demos (.npz) in this folder")
 
 

@@ -131,14 +131,18 @@ class Settings:
     phase: str = "rate"
     identification_stop_s: float = 0.05  # identification runs stop this long after F_r, K_r are known
     jobs: int = 1  # worker processes for the trials (1: in this process)
+    sweep: int = 0  # --sweep: trials per point of the operator-parameter sweep (0: no sweep)
 
     @property
     def grasp_objects(self) -> tuple[str, ...]:
         return ALL_OBJECTS if self.all_objects else GRASP_OBJECTS
 
     def check(self) -> None:
-        if not 1 <= self.trials <= MAX_TRIALS:
-            raise ValueError(f"--trials must be 1..{MAX_TRIALS}")
+        from teleimpedance.runtime.apps.usage import check_count, check_number
+
+        check_count("--trials", self.trials, 1, MAX_TRIALS)
+        check_count("--sweep", self.sweep, 0, MAX_TRIALS)
+        check_count("--jobs", self.jobs, 1, MAX_JOBS)
         if not self.duration_s <= MAX_TRIAL_S:
             raise ValueError(f"--duration must be at most {MAX_TRIAL_S:g} s per trial")
         if not self.stable_s > 0:
@@ -162,13 +166,14 @@ class Settings:
             raise ValueError(f"unknown DCP phase reading {self.phase!r}; known: {', '.join(PHASES)}")
         if not (math.isfinite(self.k0) and self.k0 > 0):
             raise ValueError("--k0 must be a positive stiffness coefficient (the K_r range is 1 to 5)")
-        if self.jobs < 1:
-            raise ValueError("--jobs must be at least 1")
-        if not (self.squeeze_deg_s > 0 and self.squeeze_deg >= 0 and math.isfinite(self.reach_past_deg)):
-            raise ValueError("need --squeeze-speed > 0, --squeeze >= 0 and a finite reach")
         message = getattr(self.feeling, "message", None)  # FeelingParams check their own values when built
         if message is not None:
             raise ValueError(f"operator: {message}")
+        check_number("--grip-force", self.feeling.grip_force_N, 0, MAX_GRIP_N, low_open=True, unit="N")
+        check_number("--reaction", self.feeling.reaction_s, 0, MAX_REACTION_S, unit="s")
+        check_number("--reach-past", self.reach_past_deg, -MAX_REACH_PAST_DEG, MAX_REACH_PAST_DEG, unit="°")
+        check_number("--squeeze", self.squeeze_deg, 0, MAX_SQUEEZE_DEG, unit="°")
+        check_number("--squeeze-speed", self.squeeze_deg_s, 0, MAX_SQUEEZE_DEG_S, low_open=True, unit="°/s")
         if not (math.isfinite(self.k0) and 0 < self.k0 <= 100):
             raise ValueError("--k0 must be a positive stiffness coefficient up to 100 (the K_r range is 1 to 5)")
 
@@ -176,6 +181,17 @@ class Settings:
 #: Bounds of the command-line settings: beyond them a run takes days (trials × modes × objects × duration).
 MAX_TRIALS = 1000
 MAX_TRIAL_S = 600.0
+#: Worker processes (--jobs): each holds its own MuJoCo models; beyond the machine's cores they only cost memory.
+MAX_JOBS = 64
+#: The feeling operator's bounds (docs/experiments.md): a grip the hand can render (the brake's full scale and the
+#: top of the F_r range are 4 N), a reaction shorter than the grasp (contact ~1.2 s into a 5 s trial; the
+#: literature's tactile reaction is 0.1-0.2 s), a reach and a squeeze within the fingers' ~90° range, and a
+#: loading speed that closes that range in no less than a quarter of a second.
+MAX_GRIP_N = 20.0
+MAX_REACTION_S = 2.0
+MAX_REACH_PAST_DEG = 45.0
+MAX_SQUEEZE_DEG = 90.0
+MAX_SQUEEZE_DEG_S = 360.0
 
 
 # ---------------------------------------------------------------------------------------------- building
@@ -677,7 +693,9 @@ def orderings(report: GraspReport) -> dict[str, bool]:
 # ---------------------------------------------------------------------------------------------- CLI
 def add_arguments(p) -> None:
     d = Settings()
-    p.add_argument("--trials", type=int, default=d.trials, help=f"trials per mode and object (default {d.trials})")
+    p.add_argument(
+        "--trials", type=int, default=d.trials, help=f"trials per mode and object, 1..{MAX_TRIALS} (default {d.trials})"
+    )
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the results as JSON here")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write PNG plots into this folder")
     p.add_argument(
@@ -719,35 +737,38 @@ def add_arguments(p) -> None:
         type=float,
         default=f.grip_force_N,
         metavar="N",
-        help=f"feeling operator: stops squeezing at this felt fingertip force (default {f.grip_force_N:g})",
+        help=f"feeling operator: stops squeezing at this felt fingertip force, > 0 and <= {MAX_GRIP_N:g} N "
+        f"(default {f.grip_force_N:g})",
     )
     p.add_argument(
         "--reaction",
         type=float,
         default=f.reaction_s,
         metavar="S",
-        help=f"feeling operator: feel-to-act delay (default {f.reaction_s:g} s)",
+        help=f"feeling operator: feel-to-act delay, 0..{MAX_REACTION_S:g} s (default {f.reaction_s:g} s)",
     )
     p.add_argument(
         "--reach-past",
         type=float,
         default=d.reach_past_deg,
         metavar="DEG",
-        help=f"feeling operator: the reach ends this far past the object (default {d.reach_past_deg:g}°)",
+        help="feeling operator: the reach ends this far past the object, "
+        f"-{MAX_REACH_PAST_DEG:g}..{MAX_REACH_PAST_DEG:g}° (default {d.reach_past_deg:g}°)",
     )
     p.add_argument(
         "--squeeze",
         type=float,
         default=d.squeeze_deg,
         metavar="DEG",
-        help=f"feeling operator: planned closure past the reach (default {d.squeeze_deg:g}°)",
+        help=f"feeling operator: planned closure past the reach, 0..{MAX_SQUEEZE_DEG:g}° (default {d.squeeze_deg:g}°)",
     )
     p.add_argument(
         "--squeeze-speed",
         type=float,
         default=d.squeeze_deg_s,
         metavar="DEG_S",
-        help=f"feeling operator: loading speed at zero felt force (default {d.squeeze_deg_s:g}°/s)",
+        help=f"feeling operator: loading speed at zero felt force, > 0 and <= {MAX_SQUEEZE_DEG_S:g}°/s "
+        f"(default {d.squeeze_deg_s:g}°/s)",
     )
     p.add_argument(
         "--readings",
@@ -760,9 +781,11 @@ def add_arguments(p) -> None:
         default=0,
         metavar="TRIALS",
         help="also sweep the operator's main parameters (grip force, reaction, reach, squeeze) with TRIALS trials "
-        "per point (sensitivity.png with --plots)",
+        f"per point, 0..{MAX_TRIALS} (sensitivity.png with --plots)",
     )
-    p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes for the trials (default 1)")
+    p.add_argument(
+        "--jobs", type=int, default=d.jobs, help=f"worker processes for the trials, 1..{MAX_JOBS} (default 1)"
+    )
     p.add_argument(
         "--duration",
         type=float,
@@ -788,6 +811,7 @@ def settings_from_args(args) -> Settings:
         squeeze_deg=args.squeeze,
         squeeze_deg_s=args.squeeze_speed,
         jobs=args.jobs,
+        sweep=args.sweep,
     )
 
 
@@ -945,8 +969,8 @@ def run(args) -> int:
         report = run_experiment(settings, progress)
         if args.readings and settings.grasp_objects == GRASP_OBJECTS and settings.modes == MODES:
             report.readings = run_readings(settings, progress, known=report.grasp)
-        if args.sweep > 0:
-            report.sensitivity = run_sensitivity(settings, args.sweep, progress)
+        if settings.sweep > 0:
+            report.sensitivity = run_sensitivity(settings, settings.sweep, progress)
     out = Console() if sys.stdout.isatty() else Console(width=120)
     print_report(report, out)
     if args.json is not None:

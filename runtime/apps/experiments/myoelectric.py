@@ -45,6 +45,13 @@ EXAMPLES = [
 ]
 
 
+#: Bounds of the command-line settings, where a run would take hours (the full run is about 6 min of CPU): the
+#: bottle-task runs (--runs, each a Petri-net task of the dual arm) and the drift session's motions
+#: (--drift-motions: ten times the chapter's 1 440).
+MAX_RUNS = 100
+MAX_DRIFT_MOTIONS = 14_400
+
+
 @dataclass
 class Settings:
     seed: int = 0
@@ -60,10 +67,14 @@ class Settings:
     components: int = 2
 
     def check(self) -> None:
-        if self.repetitions < 6 or self.switches < 2 or self.runs < 1:
-            raise ValueError("--repetitions needs >= 6, --switches >= 2, --runs >= 1")
-        if self.drift_motions < self.drift_block or self.drift_block < 6:
-            raise ValueError("--drift-motions must be at least one block (--drift-block >= 6)")
+        from teleimpedance.runtime.apps.usage import MAX_LLGMN_COMPONENTS, check_count
+
+        if self.repetitions < 6 or self.switches < 2:
+            raise ValueError("--repetitions needs >= 6, --switches >= 2")
+        check_count("--runs", self.runs, 1, MAX_RUNS)
+        check_count("--drift-block", self.drift_block, 6, MAX_DRIFT_MOTIONS)
+        check_count("--drift-motions", self.drift_motions, self.drift_block, MAX_DRIFT_MOTIONS)  # >= one block
+        check_count("--components", self.components, 1, MAX_LLGMN_COMPONENTS)
         if not 0 < self.window_s <= 1.5:
             raise ValueError("--window must be in (0, 1.5] s (a motion is held 1.5 s)")
 
@@ -185,6 +196,8 @@ def _report(settings, disc, drift, det, runs, bio, nci, wall_s: float) -> dict[s
 
 # ---------------------------------------------------------------------------------------------- CLI
 def add_arguments(p) -> None:
+    from teleimpedance.runtime.apps.usage import MAX_LLGMN_COMPONENTS
+
     d = Settings()
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the report as JSON here")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write PNG plots into this folder")
@@ -192,12 +205,22 @@ def add_arguments(p) -> None:
         "--quick", action="store_true", help="a reduced configuration (about a minute of CPU; 6 min for the full run)"
     )
     p.add_argument("--seed", type=int, default=d.seed, help=f"operator seed (default {d.seed})")
-    p.add_argument("--runs", type=int, default=None, help=f"bottle-task runs, one seed each (default {d.runs})")
     p.add_argument(
-        "--drift-motions", type=int, default=None, help=f"motions of the drift session (default {d.drift_motions})"
+        "--runs", type=int, default=None, help=f"bottle-task runs, one seed each, 1..{MAX_RUNS} (default {d.runs})"
     )
-    p.add_argument("--drift-block", type=int, default=None, help=f"motions per block (default {d.drift_block})")
-    p.add_argument("--components", type=int, default=d.components, help=f"LLGMN components M (default {d.components})")
+    p.add_argument(
+        "--drift-motions",
+        type=int,
+        default=None,
+        help=f"motions of the drift session, one block to {MAX_DRIFT_MOTIONS} (default {d.drift_motions})",
+    )
+    p.add_argument("--drift-block", type=int, default=None, help=f"motions per block, >= 6 (default {d.drift_block})")
+    p.add_argument(
+        "--components",
+        type=int,
+        default=d.components,
+        help=f"LLGMN components M, 1..{MAX_LLGMN_COMPONENTS} (default {d.components})",
+    )
 
 
 def settings_from_args(args) -> Settings:

@@ -44,6 +44,9 @@ EXAMPLES = [
     "teleimpedance experiment skill --bandwidth 2.0        # the paper's ϑ instead of cross-validation",
 ]
 
+#: Demonstrations (--demos): each is a simulated teleoperated sweep (~15 s of simulated time, about as long in CPU),
+#: and DTW picks the medoid among every pair of them.
+MAX_DEMOS = 50
 PAPER_TABLE1 = {"x_m": 0.0130, "y_m": 0.0018, "z_m": 0.0346, "stiffness": 0.0124}
 PAPER_START_ACTIVATION = 0.1502
 PAPER_START_LEVELS = (0.406, 0.134, 0.011)  # ā(0) of the paper's three demos (Fig. 8d)
@@ -69,14 +72,17 @@ class Settings:
     keep: str | None = None  # folder for the demo MCAPs and skill.npz (default: a temporary one)
 
     def check(self) -> None:
-        if self.demos < 2:
-            raise ValueError("--demos must be >= 2 (DTW aligns demos to one another)")
+        from teleimpedance.runtime.apps.usage import MAX_BANDWIDTH_S2, check_count, check_number, check_output_dir
+
+        check_count("--demos", self.demos, 2, MAX_DEMOS)  # >= 2: DTW aligns demos to one another
         if not (0 <= self.move_level <= 1 and 0 <= self.push_level <= 1):
             raise ValueError("--push-level and --move-level are fractions of MVC in [0, 1]")
         if not all(0.0 <= a <= 1.0 for a in self.start_a) or not self.start_a:
             raise ValueError("start levels ā(0) must lie in [0, 1]")
-        if self.bandwidth is not None and not self.bandwidth > 0:
-            raise ValueError("--bandwidth must be > 0 s²")
+        if self.bandwidth is not None:
+            check_number("--bandwidth", self.bandwidth, 0, MAX_BANDWIDTH_S2, low_open=True, unit="s²")
+        if self.keep is not None:
+            check_output_dir("--keep", self.keep)
         if self.model not in ("lwr", "elm"):
             raise ValueError("--model is lwr or elm")
         if self.preroll_s < 1.0:
@@ -462,12 +468,22 @@ def write_plots(report: dict, artefacts: dict, out_dir: Path) -> list[Path]:
 
 # ---------------------------------------------------------------------------------------------- CLI
 def add_arguments(p) -> None:
+    from teleimpedance.runtime.apps.usage import MAX_BANDWIDTH_S2
+
     d = Settings()
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the report as JSON here")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write PNG plots into this folder")
-    p.add_argument("--demos", type=int, default=d.demos, help=f"number of demonstrations (default {d.demos})")
+    p.add_argument(
+        "--demos", type=int, default=d.demos, help=f"number of demonstrations, 2..{MAX_DEMOS} (default {d.demos})"
+    )
     p.add_argument("--seed", type=int, default=d.seed, help="operator seed: sweep timing and EMG noise")
-    p.add_argument("--bandwidth", type=float, default=None, metavar="S2", help="LWR ϑ in s² (default: by CV)")
+    p.add_argument(
+        "--bandwidth",
+        type=float,
+        default=None,
+        metavar="S2",
+        help=f"LWR ϑ in s², > 0 and <= {MAX_BANDWIDTH_S2:g} (default: by CV)",
+    )
     p.add_argument("--model", choices=("lwr", "elm"), default=d.model, help="the learner (default lwr)")
     p.add_argument("--keep", default=None, metavar="DIR", help="keep the demo MCAPs and skill.npz in this folder")
 

@@ -82,4 +82,4 @@ def test_plots_and_the_learn_command_on_the_same_recordings(run, tmp_path):
 def test_listed_and_bad_options_are_usage_errors(capsys):
     assert "skill" in EXPERIMENTS and "elm" in EXPERIMENTS
     assert main(["experiment", "skill", "--demos", "1"]) == 2
-    assert "--demos must be >= 2" in capsys.readouterr().err
+    assert "--demos must be an integer from 2 to 50" in capsys.readouterr().err
