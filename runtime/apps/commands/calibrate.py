@@ -9,6 +9,14 @@ import sys
 from pathlib import Path
 
 from teleimpedance.runtime.apps.commands._common import add_command
+from teleimpedance.runtime.apps.usage import MAX_LLGMN_COMPONENTS
+
+#: The longest phase a calibration records (s): an operator cannot hold a contraction longer, nor keep still.
+MAX_PHASE_S = 600.0
+#: A recorded phase's shortest length (s): the envelopes' windows settle and still leave samples to fit.
+MIN_RECORDED_S = 1.5
+#: Electrodes of the simulated armband (hal_sim's emg driver: ``channels`` <= 16).
+MAX_SIM_CHANNELS = 16
 
 
 def add_parser(sub) -> None:
@@ -45,9 +53,21 @@ def add_parser(sub) -> None:
         help="sim only: 200 Hz MYO-like counts or 1 kHz amplifier volts (default myo)",
     )
     e.add_argument("--address", default=None, help="myo only: armband MAC address (default: scan)")
-    e.add_argument("--rest-s", type=float, default=3.0, help="rest phase in seconds (default 3)")
-    e.add_argument("--prepare-s", type=float, default=1.0, help="pause before the contraction (default 1)")
-    e.add_argument("--mvc-s", type=float, default=3.0, help="maximal contraction phase in seconds (default 3)")
+    e.add_argument(
+        "--rest-s",
+        type=float,
+        default=3.0,
+        help=f"rest phase in seconds, {MIN_RECORDED_S:g}..{MAX_PHASE_S:g} (default 3)",
+    )
+    e.add_argument(
+        "--prepare-s", type=float, default=1.0, help=f"pause before the contraction, 0..{MAX_PHASE_S:g} s (default 1)"
+    )
+    e.add_argument(
+        "--mvc-s",
+        type=float,
+        default=3.0,
+        help=f"maximal contraction phase in seconds, {MIN_RECORDED_S:g}..{MAX_PHASE_S:g} (default 3)",
+    )
     e.add_argument("--beta", type=float, default=-1.0, help="Luo eq. 4 shape, -3 <= beta <= 0 (default -1)")
     e.add_argument("--seed", type=int, default=0, help="sim only: random seed (default 0)")
     e.add_argument("--realtime", action="store_true", help="sim only: run on the real clock")
@@ -76,15 +96,39 @@ def add_parser(sub) -> None:
         help="sim only: 1 kHz amplifier (default, the chapter's) or 200 Hz MYO-like armband",
     )
     m.add_argument(
-        "--channels", type=int, default=None, help="sim only: electrodes per arm (default 5 amplifier, 8 myo)"
+        "--channels",
+        type=int,
+        default=None,
+        help=f"sim only: electrodes per arm, 3..{MAX_SIM_CHANNELS} amplifier, 1..{MAX_SIM_CHANNELS} myo "
+        "(default 5 amplifier, 8 myo)",
     )
     m.add_argument("--left-address", default=None, help="myo only: the left armband's MAC address")
     m.add_argument("--right-address", default=None, help="myo only: the right armband's MAC address")
-    m.add_argument("--components", type=int, default=2, help="Gaussian components per motion, M (default 2)")
-    m.add_argument("--rest-s", type=float, default=3.0, help="rest phase in seconds (default 3)")
-    m.add_argument("--mvc-s", type=float, default=3.0, help="maximal co-contraction in seconds (default 3)")
-    m.add_argument("--motion-s", type=float, default=2.0, help="each motion's recording in seconds (default 2)")
-    m.add_argument("--pause-s", type=float, default=1.0, help="rest between phases in seconds (default 1)")
+    m.add_argument(
+        "--components",
+        type=int,
+        default=2,
+        help=f"Gaussian components per motion, M, 1..{MAX_LLGMN_COMPONENTS} (default 2)",
+    )
+    m.add_argument(
+        "--rest-s",
+        type=float,
+        default=3.0,
+        help=f"rest phase in seconds, {MIN_RECORDED_S:g}..{MAX_PHASE_S:g} (default 3)",
+    )
+    m.add_argument(
+        "--mvc-s",
+        type=float,
+        default=3.0,
+        help=f"maximal co-contraction in seconds, {MIN_RECORDED_S:g}..{MAX_PHASE_S:g} (default 3)",
+    )
+    m.add_argument(
+        "--motion-s",
+        type=float,
+        default=2.0,
+        help=f"each motion's recording in seconds, {MIN_RECORDED_S:g}..{MAX_PHASE_S:g} (default 2)",
+    )
+    m.add_argument("--pause-s", type=float, default=1.0, help=f"rest between phases, 0..{MAX_PHASE_S:g} s (default 1)")
     m.add_argument("--seed", type=int, default=0, help="sim only: random seed (default 0)")
     m.add_argument("--out", type=Path, default=None, help="write the model JSON here (else to stdout)")
     m.add_argument("--plot", type=Path, default=None, help="write a PNG of the teacher patterns here")
@@ -95,20 +139,13 @@ def _emg(args) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-    from teleimpedance.runtime.apps.usage import UsageError, check_number, check_output_file
+    from teleimpedance.runtime.apps.usage import check_number
     from teleimpedance.runtime.clock import RealClock, VirtualClock
     from teleimpedance.runtime.hal import DeviceError, create
 
     console = Console(stderr=True)
-    check_number("--rest-s", args.rest_s, 1.5, 600, unit="s")
-    check_number("--mvc-s", args.mvc_s, 1.5, 600, unit="s")
-    check_number("--prepare-s", args.prepare_s, 0, 600, unit="s")
+    _check_recording(args, recorded=("rest_s", "mvc_s"), pauses=("prepare_s",))
     check_number("--beta", args.beta, -3.0, 0.0, unit="(Luo 2019 eq. 4)")
-    if args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
-    for label, path in (("--out", args.out), ("--plot", args.plot)):
-        if path is not None:
-            check_output_file(label, path)
     if args.driver == "sim":
         from teleimpedance.hal_sim.activation import calibration
 
@@ -142,6 +179,23 @@ def _emg(args) -> int:
     else:
         sys.stdout.write(text + "\n")
     return 0
+
+
+def _check_recording(args, *, recorded: tuple[str, ...], pauses: tuple[str, ...]) -> None:
+    """What both calibrations check before anything is opened or shown: each ``recorded`` phase (an ``args``
+    attribute, in s) from :data:`MIN_RECORDED_S` to :data:`MAX_PHASE_S`, each pause from 0 to it, a seed >= 0,
+    and ``--out`` and ``--plot`` files that can be written."""
+    from teleimpedance.runtime.apps.usage import UsageError, check_number, check_output_file
+
+    for name in recorded:
+        check_number(f"--{name.replace('_', '-')}", getattr(args, name), MIN_RECORDED_S, MAX_PHASE_S, unit="s")
+    for name in pauses:
+        check_number(f"--{name.replace('_', '-')}", getattr(args, name), 0, MAX_PHASE_S, unit="s")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0 (the simulated operator's random seed), got {args.seed}")
+    for label, path in (("--out", args.out), ("--plot", args.plot)):
+        if path is not None:
+            check_output_file(label, path)
 
 
 def _record_and_fit(sensor, clock, args, console, Progress, TextColumn, BarColumn, TimeRemainingColumn) -> dict:
@@ -242,26 +296,21 @@ def _myoelectric(args) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn
 
+    from teleimpedance.runtime.apps.usage import UsageError, check_count
     from teleimpedance.runtime.clock import RealClock, VirtualClock
     from teleimpedance.runtime.hal import DeviceError, create
 
     console = Console(stderr=True)
-    if min(args.rest_s, args.mvc_s) < 1.5 or args.motion_s < 1.5 or args.pause_s < 0:
-        console.print("[red]--rest-s, --mvc-s and --motion-s must be at least 1.5 s, --pause-s >= 0[/red]")
-        return 2
-    if args.components < 1:
-        console.print("[red]--components must be >= 1[/red]")
-        return 2
+    _check_recording(args, recorded=("rest_s", "mvc_s", "motion_s"), pauses=("pause_s",))
+    check_count("--components", args.components, 1, MAX_LLGMN_COMPONENTS)
     if args.driver == "myo" and not (args.left_address and args.right_address):
-        console.print("[red]--driver myo needs --left-address and --right-address (one armband per arm)[/red]")
-        return 2
+        raise UsageError("--driver myo needs --left-address and --right-address (one armband per arm)")
+    channels = args.channels if args.channels is not None else (5 if args.variant == "amplifier" else 8)
+    if args.driver == "sim":  # the amplifier's Fukuda placement: forearm + 2 upper arm
+        check_count("--channels", channels, 3 if args.variant == "amplifier" else 1, MAX_SIM_CHANNELS)
     from teleimpedance.hal_sim.motions import MOTIONS, MotionProfile, calibration_script
     from teleimpedance.tasks.myo_calibration import fit_arm, record_arm
 
-    channels = args.channels or (5 if args.variant == "amplifier" else 8)
-    if args.driver == "sim" and args.variant == "amplifier" and channels < 3:
-        console.print("[red]--channels must be >= 3 for the amplifier (Fukuda placement: forearm + 2 upper arm)[/red]")
-        return 2
     models, report = {}, {}
     script = calibration_script(args.rest_s, args.mvc_s, args.pause_s, args.motion_s)
     total = sum(seg.duration_s for seg in script[:-1])  # the last pause is not recorded

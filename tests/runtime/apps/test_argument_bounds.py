@@ -85,6 +85,8 @@ def test_each_bound_is_in_the_options_help(capsys):
         (["experiment", "skill"], ["2..50", "<= 10000"]),
         (["experiment", "elm"], ["2..100", "1..2000", "1..100"]),
         (["experiment", "myoelectric"], ["1..100", "14400", "1..10"]),
+        (["calibrate", "myoelectric"], ["3..16", "1..10", "1.5..600", "0..600 s"]),
+        (["calibrate", "emg"], ["1.5..600", "0..600 s"]),
     ):
         with pytest.raises(SystemExit):
             main([*argv, "--help"])
