@@ -13,6 +13,10 @@ import json
 from pathlib import Path
 
 from teleimpedance.runtime.apps.commands._common import add_command
+from teleimpedance.runtime.apps.usage import MAX_BANDWIDTH_S2, MAX_ELM_SEEDS, MAX_HIDDEN_NODES
+
+#: The fastest resampling rate of a skill demo (Hz): the daemons' 1 kHz loop; faster only interpolates.
+MAX_RATE_HZ = 1000.0
 
 
 def add_parser(sub) -> None:
@@ -49,10 +53,24 @@ def add_parser(sub) -> None:
     s.add_argument("--out", required=True, metavar="FILE|DIR", help="skill file (.npz) or a folder for skill.npz")
     s.add_argument("--model", choices=("lwr", "elm"), default="lwr", help="the learner (default lwr)")
     s.add_argument("--alignment", choices=("dtw", "linear"), default="dtw", help="time alignment (default dtw)")
-    s.add_argument("--bandwidth", type=float, default=None, metavar="S2", help="LWR ϑ in s² (default: by CV)")
+    s.add_argument(
+        "--bandwidth",
+        type=float,
+        default=None,
+        metavar="S2",
+        help=f"LWR ϑ in s², > 0 and <= {MAX_BANDWIDTH_S2:g} (default: by CV)",
+    )
     s.add_argument("--reference", type=int, default=None, metavar="K", help="reference demo (default: the medoid)")
-    s.add_argument("--rate", type=float, default=200.0, metavar="HZ", help="resampling rate (default 200 Hz)")
-    s.add_argument("--hidden", type=int, default=100, metavar="L", help="ELM hidden nodes (default 100)")
+    s.add_argument(
+        "--rate",
+        type=float,
+        default=200.0,
+        metavar="HZ",
+        help=f"resampling rate, > 0 and <= {MAX_RATE_HZ:g} Hz (default 200)",
+    )
+    s.add_argument(
+        "--hidden", type=int, default=100, metavar="L", help=f"ELM hidden nodes, 1..{MAX_HIDDEN_NODES} (default 100)"
+    )
     s.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write PNG plots here")
     s.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the fit's report as JSON here")
     s.set_defaults(func=_skill)
@@ -71,13 +89,39 @@ def add_parser(sub) -> None:
     )
     m.add_argument("--demos", nargs="+", required=True, metavar="DEMO", help=".npz/.csv joint demos or folders")
     m.add_argument("--out", required=True, metavar="FILE", help="motion model file (.npz)")
-    m.add_argument("--hidden", type=int, default=12, metavar="L", help="ELM hidden nodes (default 12, the paper's)")
-    m.add_argument("--search", type=int, nargs="+", default=None, metavar="L", help="node counts to search")
-    m.add_argument("--seeds", type=int, default=5, help="seeds per node count in --search (default 5)")
+    m.add_argument(
+        "--hidden",
+        type=int,
+        default=12,
+        metavar="L",
+        help=f"ELM hidden nodes, 1..{MAX_HIDDEN_NODES} (default 12, the paper's)",
+    )
+    m.add_argument(
+        "--search",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="L",
+        help=f"node counts to search, each 1..{MAX_HIDDEN_NODES}",
+    )
+    m.add_argument(
+        "--seeds", type=int, default=5, help=f"seeds per node count in --search, 1..{MAX_ELM_SEEDS} (default 5)"
+    )
     m.add_argument("--seed", type=int, default=0, help="ELM seed of the saved model (default 0)")
     m.add_argument("--plots", type=Path, default=None, metavar="DIR", help="write PNG plots here")
     m.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the report as JSON here")
     m.set_defaults(func=_motion)
+
+
+def _check_outputs(args, *, out: str | Path) -> None:
+    """``out`` (the model file), ``--json`` and ``--plots`` can be written: checked before any demo is loaded."""
+    from teleimpedance.runtime.apps.usage import check_output_dir, check_output_file
+
+    check_output_file("--out", out)
+    if args.json is not None:
+        check_output_file("--json", args.json)
+    if args.plots is not None:
+        check_output_dir("--plots", args.plots)
 
 
 def _out_file(out: str, name: str) -> Path:
@@ -91,11 +135,21 @@ def _skill(args) -> int:
 
     from teleimpedance.runtime.apps.demos import load_skill_demos
     from teleimpedance.runtime.apps.learning import describe_inputs, skill_plots
-    from teleimpedance.runtime.apps.usage import UsageError
+    from teleimpedance.runtime.apps.usage import (
+        MAX_BANDWIDTH_S2,
+        UsageError,
+        check_count,
+        check_number,
+    )
     from teleimpedance.tasks.skill import OUTPUTS, learn_skill
 
-    if not args.rate > 0:
-        raise UsageError("--rate must be > 0 Hz")
+    check_number("--rate", args.rate, 0, MAX_RATE_HZ, low_open=True, unit="Hz")
+    if args.bandwidth is not None:
+        check_number("--bandwidth", args.bandwidth, 0, MAX_BANDWIDTH_S2, low_open=True, unit="s²")
+    if args.reference is not None and args.reference < 0:
+        raise UsageError(f"--reference is a demo's index (0 is the first), got {args.reference}")
+    check_count("--hidden", args.hidden, 1, MAX_HIDDEN_NODES)
+    _check_outputs(args, out=_out_file(args.out, "skill.npz"))
     demos = load_skill_demos(args.demos, args.rate)
     try:
         fit = learn_skill(
@@ -138,16 +192,26 @@ def _motion(args) -> int:
 
     from teleimpedance.runtime.apps.demos import load_joint_demos
     from teleimpedance.runtime.apps.learning import describe_inputs, motion_plots, node_search, save_motion
-    from teleimpedance.runtime.apps.usage import UsageError
+    from teleimpedance.runtime.apps.usage import (
+        MAX_ELM_SEEDS,
+        UsageError,
+        check_count,
+        check_node_counts,
+    )
     from teleimpedance.tasks.dtw import align
     from teleimpedance.tasks.motion_ds import fit_motion
 
+    check_count("--hidden", args.hidden, 1, MAX_HIDDEN_NODES)
+    if args.search is not None:
+        check_node_counts("--search", args.search)
+    check_count("--seeds", args.seeds, 1, MAX_ELM_SEEDS)
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0 (the ELM's random seed), got {args.seed}")
+    _check_outputs(args, out=args.out)
     demos = load_joint_demos(args.demos)
     widths = {d.rows.shape[1] for d in demos}
     if len(widths) != 1:
         raise UsageError(f"learn motion: every demo needs the same joints, got widths {sorted(widths)}")
-    if args.hidden < 1 or args.seeds < 1:
-        raise UsageError("learn motion: --hidden and --seeds must be >= 1")
     warped = align([d.rows for d in demos])
     times = demos[warped.reference].t
     search = None

@@ -40,6 +40,19 @@ from teleimpedance.runtime.transport.session import Transport, TransportError
 ROLES = ("follower", "master")
 
 
+def _check_skill_file(skill: str) -> None:
+    """``--skill`` names a skill file that loads (before any device is opened: a bad one is bad usage, exit 2)."""
+    from teleimpedance.tasks.skill import Skill
+
+    if not Path(skill).is_file():
+        what = "a directory" if Path(skill).is_dir() else "no such file"
+        raise UsageError(f"--skill {skill}: {what}; write a skill with 'teleimpedance learn skill --out FILE'")
+    try:
+        Skill.load(skill)
+    except ValueError as exc:  # names the file and what to do
+        raise UsageError(f"--skill: {exc}") from None
+
+
 def run_daemon(
     role: str,
     rig_path: str,
@@ -61,8 +74,7 @@ def run_daemon(
     if skill is not None:
         if role != "master" or rig.master.device != "arm":
             raise UsageError('--skill needs the master of an arm rig ([master] device = "arm")')
-        if not Path(skill).is_file():
-            raise UsageError(f"--skill {skill}: no such file; write one with 'teleimpedance learn skill --out FILE'")
+        _check_skill_file(skill)
         rig.master.skill = str(Path(skill).resolve())
     check_role(rig, role, rig_path)  # the file names this daemon's devices (before anything is opened)
     base_dir = Path(rig_path).resolve().parent

@@ -87,9 +87,56 @@ def test_each_bound_is_in_the_options_help(capsys):
         (["experiment", "myoelectric"], ["1..100", "14400", "1..10"]),
         (["calibrate", "myoelectric"], ["3..16", "1..10", "1.5..600", "0..600 s"]),
         (["calibrate", "emg"], ["1.5..600", "0..600 s"]),
+        (["learn", "skill"], ["<= 10000", "<= 1000 Hz", "1..2000"]),
+        (["learn", "motion"], ["1..2000", "1..100"]),
     ):
         with pytest.raises(SystemExit):
             main([*argv, "--help"])
         text = " ".join(capsys.readouterr().out.split())
         for bound in shown:
             assert bound in text, (argv, bound)
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+@pytest.mark.parametrize(
+    ("what", "option", "value"),
+    [
+        ("skill", "--hidden", str(10**12)),
+        ("skill", "--rate", "1e300"),
+        ("skill", "--bandwidth", "1e300"),
+        ("skill", "--reference", "-1"),
+        ("skill", "--plots", "{file}"),
+        ("motion", "--hidden", "0"),
+        ("motion", "--seeds", str(10**12)),
+        ("motion", "--search", "0"),
+        ("motion", "--json", "{folder}"),
+        ("motion", "--out", "{file}/under"),
+    ],
+)
+def test_learn_checks_its_options_before_it_loads_a_demo(tmp_path, capsys, what, option, value):
+    """The demo is missing: the refusal names the option, so the option was checked before any demo was read
+    (on the old code ``learn motion --hidden 10**12`` and ``--seeds 10**12`` ran out of memory on valid demos)."""
+    regular = tmp_path / "a-file"
+    regular.write_text("x")
+    value = value.format(file=regular, folder=tmp_path)
+    argv = ["learn", what, "--demos", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m.npz")]
+    assert main([*argv, option, value]) == 2
+    assert option in _one_line(capsys)
+
+
+def test_master_skill_that_is_not_a_skill_is_refused_before_any_device(tmp_path, capsys):
+    """On the old code a file that is not a skill got as far as starting the arm master's devices (exit 1)."""
+    rig = tmp_path / "arm.toml"
+    rig.write_text('[rig]\nname = "argbounds"\n[master]\ndevice = "arm"\nlisten = []\nconnect = []\n')
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a skill")
+    for skill, said in ((bad, "cannot load a skill"), (tmp_path, "a directory")):
+        argv = ["master", "--rig", str(rig), "--skill", str(skill), "--duration", "0.1", "--no-rt"]
+        assert main(argv) == 2
+        line = _one_line(capsys)
+        assert said in line and "learn skill" in line, line
