@@ -14,6 +14,7 @@ from teleimpedance.runtime.apps.loop_setup import build_scheduler
 from teleimpedance.runtime.rt import apply_rt, skipped_rt
 
 STEPS = ["CPU affinity", "mlockall", "timer slack", "SCHED_FIFO", "GC in loop"]
+DAEMON_STEPS = [*STEPS, "CPU latency", "zenoh threads"]
 
 CHILD = r"""
 import ctypes, json, os, sys
@@ -52,7 +53,8 @@ def test_requested_steps_are_applied_or_say_why_and_the_os_agrees():
     # PR_SET_TIMERSLACK needs no privilege; recent kernels report 0 slack once the thread is SCHED_FIFO
     assert s["timer slack"][0] and r["slack"] in ((0, 1) if s["SCHED_FIFO"][0] else (1,))
     if s["SCHED_FIFO"][0]:
-        assert r["policy"] == os.SCHED_FIFO and r["priority"] == 10
+        # SCHED_RESET_ON_FORK: a thread the loop thread starts later begins as SCHED_OTHER (zenoh's lazy runtimes)
+        assert r["policy"] == os.SCHED_FIFO | os.SCHED_RESET_ON_FORK and r["priority"] == 10
     else:
         assert r["policy"] == os.SCHED_OTHER and "CAP_SYS_NICE" in s["SCHED_FIFO"][1]
     if s["mlockall"][0]:
@@ -65,18 +67,20 @@ def test_requested_steps_are_applied_or_say_why_and_the_os_agrees():
 def test_refused_affinity_names_the_cpus():
     r = run_child(cpu_affinity=[4096])
     applied, detail, knob = r["steps"]["CPU affinity"]
-    assert not applied and "4096" in detail and knob == "[rt] cpu_affinity = [N, ...]"
+    assert not applied and "4096" in detail and knob == '[rt] cpu_affinity = [N, ...] | "auto"'
 
 
 def test_no_rt_and_the_virtual_clock_still_report_every_step():
     steps = skipped_rt("RT setup skipped (--no-rt)", gc="disabled")
-    assert [s.name for s in steps] == STEPS
-    assert all(not s.applied and "--no-rt" in s.detail for s in steps[:4])
+    assert [s.name for s in steps] == DAEMON_STEPS
+    assert all(not s.applied and "--no-rt" in s.detail for s in steps if s.name != "GC in loop")
     assert steps[4].applied and "never collected" in steps[4].detail
     rig = parse_rig({"rig": {"name": "v"}, "scheduler": {"clock": "virtual"}, "rt": {"sched_fifo_priority": 50}})
-    _, steps = build_scheduler(rig)
-    assert [s.name for s in steps] == STEPS and all("virtual clock" in s.detail for s in steps[:4])
+    _, setup = build_scheduler(rig, role="follower")
+    assert [s.name for s in setup.steps] == DAEMON_STEPS
+    assert all("virtual clock" in s.detail for s in setup.steps if s.name != "GC in loop")
+    assert setup.steps[3].knob == "[rt.follower] sched_fifo_priority = 1..99"
     real = parse_rig({"rig": {"name": "r"}})
-    _, steps = build_scheduler(real, apply_rt_setup=False)
-    assert [s.name for s in steps] == STEPS and "--no-rt" in steps[3].detail
+    _, setup = build_scheduler(real, apply_rt_setup=False)
+    assert [s.name for s in setup.steps] == DAEMON_STEPS and "--no-rt" in setup.steps[3].detail
     assert apply_rt(gc="normal")[4].line().endswith('(enable: [rt] gc = "slack" | "disabled")')
