@@ -93,11 +93,20 @@ def render_markdown() -> str:
         if not (isinstance(sub, type) and issubclass(sub, BaseModel)):
             continue
         out += [f"## `[{name}]`", "", "| key | type | bounds | default | meaning |", "|---|---|---|---|---|"]
+        nested = []
         for key, f in sub.model_fields.items():
+            if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel):
+                nested.append(f"`[{name}.{key}]`: {f.description or ''}")
+                continue
             ann = _type_label(f.annotation)
             default = toml_value(f.get_default(call_default_factory=True))
             out.append(f"| `{key}` | `{ann}` | {_bounds(f)} | `{default}` | {f.description or ''} |")
         out.append("")
+        if nested:
+            rule = (sub.__doc__ or "").split("Rule:", 1)
+            out += [*(f"- {n}" for n in nested), ""]
+            if len(rule) == 2:
+                out += ["Rule: " + " ".join(rule[1].split()).replace("``", "`"), ""]
     out += [
         "## `[devices.<name>]`",
         "",
@@ -113,9 +122,12 @@ def render_markdown() -> str:
 
 
 def _type_label(annotation) -> str:
+    import types
     import typing
 
     origin = typing.get_origin(annotation)
+    if origin is typing.Union or origin is types.UnionType:
+        return " \\| ".join(_type_label(a) for a in typing.get_args(annotation))
     if origin is typing.Literal:
         return " \\| ".join(f'"{a}"' for a in typing.get_args(annotation))
     if origin is typing.Annotated:
@@ -150,8 +162,17 @@ def _bounds(field) -> str:
         parts.append(f"{low.min_length} values")
     elif low is not None or high is not None:
         parts.append(f"{low.min_length if low else 0}–{high.max_length if high else '…'} values")
-    if typing.get_origin(field.annotation) is list:
-        (item,) = typing.get_args(field.annotation)
+    import types
+
+    members = (
+        typing.get_args(field.annotation)
+        if typing.get_origin(field.annotation) in (typing.Union, types.UnionType)
+        else (field.annotation,)
+    )
+    for member in members:
+        if typing.get_origin(member) is not list:
+            continue
+        (item,) = typing.get_args(member)
         if typing.get_origin(item) is typing.Annotated:
             limits = [x for meta in typing.get_args(item)[1:] for x in _limits(getattr(meta, "metadata", [meta]))]
             if limits:

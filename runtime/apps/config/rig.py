@@ -74,8 +74,10 @@ class SchedulerConfig(Section):
 
 class RtConfig(Section):
     sched_fifo_priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority for the loop thread; 0 = off.")
-    cpu_affinity: list[Annotated[int, Field(ge=0, le=4095)]] = Field(
-        default_factory=list, description="CPUs to pin the loop process to; [] = off."
+    cpu_affinity: list[Annotated[int, Field(ge=0, le=4095)]] | Literal["auto"] = Field(
+        default_factory=list,
+        description='CPUs to pin the loop thread to; [] = off; "auto" = the placement policy for the machine\'s '
+        "core count (docs/rt.md).",
     )
     mlockall: bool = Field(False, description="Lock all pages in RAM (needs CAP_IPC_LOCK / LimitMEMLOCK).")
     timer_slack_ns: int = Field(1, ge=0, description="Timer slack of the loop thread in ns; 0 = leave the default.")
@@ -84,6 +86,44 @@ class RtConfig(Section):
         description='"slack": gc.freeze(), then the generation that is due collected only in slack time '
         '(an overrun it causes is counted); "disabled": never; "normal": as Python does.',
     )
+    cpu_latency_us: int = Field(
+        -1,
+        ge=-1,
+        le=1000,
+        description="CPU latency request held on /dev/cpu_dma_latency while the daemon runs (0 = no deep idle "
+        "states); -1 = none.",
+    )
+    zenoh_fifo_priority: int = Field(
+        0,
+        ge=0,
+        le=98,
+        description="SCHED_FIFO priority for zenoh's own threads (set after the session opens, and for threads "
+        "it starts later); 0 = leave them alone. Must be below sched_fifo_priority.",
+    )
+
+
+class RtSection(RtConfig):
+    """``[rt]``: the keys for every daemon of the file; ``[rt.follower]``/``[rt.master]``: the same keys for
+    that daemon only. Rule: a key in ``[rt.<role>]`` wins over the same key in ``[rt]``, which wins over the
+    default (an old file with only ``[rt]`` gives both daemons the same setup, as before)."""
+
+    follower: RtConfig = Field(default_factory=RtConfig, description="any [rt] key, for the follower only")
+    master: RtConfig = Field(default_factory=RtConfig, description="any [rt] key, for the master only")
+
+    def for_role(self, role: str) -> RtConfig:
+        """The resolved ``[rt]`` of the ``role`` daemon: its own table's keys over the shared ones."""
+        own: RtConfig = getattr(self, role)
+        merged = {k: getattr(self, k) for k in RtConfig.model_fields}
+        merged.update({k: getattr(own, k) for k in own.model_fields_set})
+        return RtConfig.model_validate(merged)
+
+    def shared(self) -> RtConfig:
+        """The ``[rt]`` keys alone (what a caller without a daemon role gets)."""
+        return RtConfig.model_validate({k: getattr(self, k) for k in RtConfig.model_fields})
+
+    def key_of(self, role: str, key: str) -> str:
+        """The dotted key a resolved value came from (for error messages)."""
+        return f"rt.{role}.{key}" if key in getattr(self, role).model_fields_set else f"rt.{key}"
 
 
 class DeviceConfig(Section):
@@ -97,7 +137,7 @@ class DeviceConfig(Section):
 class RigConfig(Section):
     rig: RigInfo = Field(default_factory=RigInfo)
     scheduler: SchedulerConfig = Field(default_factory=SchedulerConfig)
-    rt: RtConfig = Field(default_factory=RtConfig)
+    rt: RtSection = Field(default_factory=RtSection)
     transport: TransportConfig = Field(default_factory=TransportConfig)
     follower: FollowerConfig = Field(default_factory=FollowerConfig)
     master: MasterConfig = Field(default_factory=MasterConfig)
@@ -127,8 +167,26 @@ def _type_name(err: dict) -> str:
     }.get(kind, "")
 
 
+def _loc(err: dict) -> str:
+    """The dotted key of an error, without pydantic's union-member tags (``list[constrained-int]``)."""
+    return ".".join(str(p) for p in err.get("loc", ()) if not (isinstance(p, str) and ("[" in p or "'" in p)))
+
+
+def _union_detail(errors: list[dict]) -> str | None:
+    """One detail for a value that matched no member of a union: ``expected a list or "auto", got 'all'``."""
+    first = _loc(errors[0])
+    same = [e for e in errors if _loc(e) == first]
+    if len(same) < 2:
+        return None
+    expected = []
+    for e in same:
+        ctx = e.get("ctx") or {}
+        expected.append(ctx.get("expected") if e.get("type") == "literal_error" else _type_name(e) or e.get("msg"))
+    return f"expected {' or '.join(str(x) for x in expected)}, got {same[0].get('input')!r}"
+
+
 def _format(err: dict) -> tuple[str, str]:
-    key = ".".join(str(p) for p in err.get("loc", ()))
+    key = _loc(err)
     kind = err.get("type", "")
     got = err.get("input")
     if kind == "extra_forbidden":
@@ -151,6 +209,7 @@ def parse_rig(data: dict, path: str | Path = "<rig>", model: type[RigConfig] = R
         rig = model.model_validate(data)
     except ValidationError as exc:
         key, detail = _format(exc.errors()[0])
+        detail = _union_detail(exc.errors()) or detail
         raise ConfigError(path, key, detail) from None
     for name, dev in rig.devices.items():
         _validate_device_settings(path, name, dev)
@@ -170,7 +229,25 @@ def _rates(rig: RigConfig) -> dict[str, float]:
     }
 
 
+def _check_rt(rig: RigConfig, path) -> None:
+    """Per daemon: zenoh's threads run below the loop (at or above it, a burst of network work would delay the
+    tick that runs the watchdog and the safe mode)."""
+    for role in ROLES:
+        rt = rig.rt.for_role(role)
+        if rt.zenoh_fifo_priority and rt.zenoh_fifo_priority >= max(rt.sched_fifo_priority, 1):
+            loop = (
+                f"the loop's SCHED_FIFO {rt.sched_fifo_priority}" if rt.sched_fifo_priority else "the loop (not FIFO)"
+            )
+            raise ConfigError(
+                path,
+                rig.rt.key_of(role, "zenoh_fifo_priority"),
+                f"the {role}'s zenoh threads at SCHED_FIFO {rt.zenoh_fifo_priority} would preempt {loop}; give them "
+                f"a priority below {rig.rt.key_of(role, 'sched_fifo_priority')} (e.g. 50 under 80) or 0",
+            )
+
+
 def _check_across_sections(rig: RigConfig, path) -> None:
+    _check_rt(rig, path)
     base = rig.scheduler.rate_hz
     for key, rate in _rates(rig).items():
         problem = rate_problem(base, rate)
@@ -318,11 +395,15 @@ def defaults_toml(model: type[BaseModel] = RigConfig) -> str:
         sub = field.annotation
         if isinstance(sub, type) and issubclass(sub, BaseModel):
             lines.append(f"[{name}]")
+            nested = []
             for key, f in sub.model_fields.items():
+                if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel):
+                    nested.append(f"# [{name}.{key}]  {f.description or ''}".rstrip())
+                    continue
                 default = f.get_default(call_default_factory=True)
                 lines.append(f"# {f.description or ''}".rstrip())
                 lines.append(f"{key} = {toml_value(default)}")
-            lines.append("")
+            lines += ["", *nested, ""] if nested else [""]
     lines += [
         "# Devices: one table per device.",
         "# [devices.hand]",
