@@ -31,7 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from teleimpedance.runtime.apps.background import BACKGROUND_NICE, lower_priority
+from teleimpedance.runtime.apps.background import BACKGROUND_NICE, keep_off_loop_cpus, lower_priority
 from teleimpedance.runtime.apps.usage import (
     UsageError,
     check_endpoints,
@@ -480,6 +480,7 @@ def run_recorder(
 
     check_recorder_arguments(connect, out, rig_name, duration_s, linger_s, encoding, zenoh_config)
     priority = lower_priority(nice)  # before zenoh's threads start: they inherit it
+    cpus = keep_off_loop_cpus()
     stop = {"why": ""}
 
     def _stop(signum, _frame):
@@ -537,6 +538,7 @@ def run_recorder(
         "stopped_by": stop["why"],
         "lingered": lingered,
         "priority": priority,
+        "cpus": cpus,
         "channels": sink.summary(),
     }
     if live:

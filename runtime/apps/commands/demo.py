@@ -35,6 +35,7 @@ def add_parser(sub) -> None:
             "teleimpedance demo --headless --duration 8 --out runs/ci-demo",
             "teleimpedance demo --view --duration 60     # and open the printed address in a browser",
             "teleimpedance demo --mode skeleton --duration 20",
+            "teleimpedance demo --headless --no-rt --duration 20   # without the rig's [rt] setup",
         ],
     )
     p.add_argument(
@@ -55,6 +56,12 @@ def add_parser(sub) -> None:
         help="rig file (default deploy/demo.toml; deploy/demo-skeleton.toml with --mode skeleton)",
     )
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default runs/<time>)")
+    p.add_argument(
+        "--no-rt",
+        action="store_true",
+        help="run both daemons without the rig's [rt] setup (SCHED_FIFO, CPUs, mlockall, CPU latency, zenoh "
+        "threads; docs/rt.md); the report still lists every step",
+    )
     p.add_argument(
         "--view", action="store_true", help="also run `teleimpedance view`: the rig live in a browser (docs/viewer.md)"
     )
@@ -86,6 +93,7 @@ def _run(args) -> int:
         view=args.view,
         view_ports=(args.web_port, args.grpc_port),
         mode=args.mode,
+        no_rt=args.no_rt,
     )
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=2, default=str))

@@ -1,7 +1,10 @@
 """Start a daemon from a rig file: devices, zenoh session, scheduler, signals; report on every way out.
 
 Order matters: the zenoh session is opened *before* the RT setup, so zenoh's own threads keep the default
-policy and affinity and only the loop thread gets SCHED_FIFO / the pinned CPU.
+affinity and only the loop thread gets SCHED_FIFO / the pinned CPU; then zenoh's threads get their own, lower
+``zenoh_fifo_priority`` (:mod:`~teleimpedance.runtime.apps.loop_setup`), again for any thread zenoh starts later
+(a 1 Hz ``rt_threads`` task that rescans when the thread count changes). The CPU latency request is held until
+the loop has stopped.
 
 Output (stdout): with ``json_status`` one JSON object per line — ``{"event": "started", ...}`` once,
 ``"status"`` at ``[scheduler] status_hz``, ``"mode"``/``"presence"``/``"follower_mode"`` when they change,
@@ -34,7 +37,9 @@ from teleimpedance.runtime.apps.daemons.table import daemon_kind
 from teleimpedance.runtime.apps.loop_setup import build_scheduler
 from teleimpedance.runtime.apps.report import print_timing
 from teleimpedance.runtime.apps.usage import UsageError, check_seconds
+from teleimpedance.runtime.rt import RtSetup
 from teleimpedance.runtime.scheduler import TaskFailed
+from teleimpedance.runtime.task import FunctionTask
 from teleimpedance.runtime.transport.session import Transport, TransportError
 
 ROLES = ("follower", "master")
@@ -92,15 +97,18 @@ def run_daemon(
         return 1
     status = 0
     daemon = scheduler = window = None
-    rt_steps = []
+    rt_setup = RtSetup([])
     try:
-        scheduler, rt_steps = build_scheduler(rig, name=role, apply_rt_setup=not no_rt)
+        scheduler, rt_setup = build_scheduler(rig, name=role, role=role, apply_rt_setup=not no_rt)
         if viewer:
             window = _open_window(devices, scheduler)
         daemon = kind.build(rig, devices, transport, base_dir=base_dir, out=out, json_status=json_status)
         daemon.attach(scheduler)
         for hook in lockstep_hooks(devices):
             scheduler.add_hook(hook)
+        threads = rt_setup.threads
+        if threads is not None and threads.priority > 0:  # last in the tick: it never delays the device tasks
+            scheduler.add_task(FunctionTask("rt_threads", threads.step), rate_hz=1)
         install_stop_signals(scheduler)
         if json_status:
             out.event(
@@ -113,7 +121,7 @@ def run_daemon(
                 listen=section.listen,
                 connect=section.connect,
                 rate_hz=scheduler.rate_hz,
-                rt=[s.line() for s in rt_steps],
+                rt=rt_setup.lines(),
                 t_ns=time.monotonic_ns(),
             )
         else:
@@ -139,13 +147,14 @@ def run_daemon(
             for dev in devices:
                 dev.finalize()
         transport.close()
+        rt_setup.close()
     if daemon is None or scheduler is None:
         return status
     snapshot = scheduler.snapshot()
     summary = daemon.summary()
     if window is not None:
         summary["mujoco_window"] = window.summary()
-    rt_lines = [s.line() for s in rt_steps]
+    rt_lines = rt_setup.lines()
     if json_status:
         print_timing(snapshot, rt_lines, file=sys.stderr, title=f"timing: {role}")
         # off the loop now: a plain blocking write (the summary is larger than one non-blocking pipe write)

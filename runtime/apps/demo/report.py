@@ -48,6 +48,10 @@ def _timing_rows(summary: dict | None) -> dict:
             "skipped": t["skipped"],
         }
     rows["_loop"] = {k: snap[k] for k in ("ticks", "overruns", "missed_deadlines", "skipped_periods", "drift_ppm")}
+    ticks, skipped = snap["ticks"], snap["skipped_periods"]
+    # the scheduler skips the periods it could not run: the rate it held is the base rate times the share it ran
+    rows["_loop"]["loop_rate_hz"] = snap["rate_hz"] * ticks / (ticks + skipped) if ticks else None
+    rows["_loop"]["overrun_pct"] = 100.0 * snap["overruns"] / ticks if ticks else None
     return rows
 
 
@@ -124,6 +128,7 @@ def build_summary(
             },
         },
         "timing": {"follower": _timing_rows(follower), "master": _timing_rows(master)},
+        "rt": {"follower": (follower or {}).get("rt"), "master": (master or {}).get("rt")},
         "grasp": _grasp(follower),
         "follower": {
             k: (follower or {}).get(k) for k in ("mode", "commands", "watchdog", "vibration_pulses", "bad_payloads")
@@ -207,6 +212,18 @@ def print_report(summary: dict, console: Console) -> None:
                 str(r["overruns"]),
             )
         console.print(tt)
+
+    for side, lines in (summary.get("rt") or {}).items():
+        missing = [line for line in lines or [] if ": not applied" in line and "not requested" not in line]
+        applied = sum(1 for line in lines or [] if ": applied" in line)
+        if lines:
+            console.print(
+                f"{side} RT: {applied} of {len(lines)} steps applied"
+                + ("".join(f"\n  {line}" for line in missing) if missing else ""),
+                highlight=False,
+                markup=False,
+                soft_wrap=True,
+            )
 
     g = summary["grasp"]
     if g:

@@ -104,9 +104,11 @@ def run_demo(
     view: bool = False,
     view_ports: tuple[int, int] = (9090, 9876),
     mode: str | None = None,
+    no_rt: bool = False,
 ) -> dict:
     """``mode``: ``"hand"`` (the grasp demo's view and report) or ``"skeleton"`` (teleoperation by posture:
-    :mod:`.posture`); ``None``: the rig's ``[master] device`` decides. The processes are the same."""
+    :mod:`.posture`); ``None``: the rig's ``[master] device`` decides. The processes are the same. ``no_rt``:
+    the daemons skip the rig's ``[rt]`` setup (``--no-rt``; their reports say so)."""
     from teleimpedance.runtime.apps.demo import posture
 
     console = console or Console()
@@ -119,8 +121,8 @@ def run_demo(
     rig = load_rig(rig_path)
     if mode is None:
         mode = "skeleton" if rig.master.device == "skeleton" else "hand"
-    follower = DaemonProcess("follower", rig_path, own_session=True)
-    master = DaemonProcess("master", rig_path, own_session=True)
+    follower = DaemonProcess("follower", rig_path, own_session=True, no_rt=no_rt)
+    master = DaemonProcess("master", rig_path, own_session=True, no_rt=no_rt)
     recorder = viewer = None
     viewing: dict | None = None
     live_view = posture.PostureView() if mode == "skeleton" else LiveView()

@@ -20,7 +20,7 @@ import sys
 import time
 import webbrowser
 
-from teleimpedance.runtime.apps.background import BACKGROUND_NICE, lower_priority
+from teleimpedance.runtime.apps.background import BACKGROUND_NICE, keep_off_loop_cpus, lower_priority
 from teleimpedance.runtime.apps.usage import UsageError, check_seconds
 from teleimpedance.runtime.apps.viewer.server import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
 from teleimpedance.runtime.transport import keys
@@ -78,6 +78,7 @@ def run_viewer(
     server.check_ports()
     rerun_binary()  # the viewer extra is installed
     priority = lower_priority(nice)  # before any thread starts: threads inherit it
+    cpus = keep_off_loop_cpus()
 
     import rerun as rr
 
@@ -143,7 +144,14 @@ def run_viewer(
             print(f"teleimpedance view: the last data did not reach the server: {exc}", file=sys.stderr)
         rec.disconnect()
         server.stop()
-    summary = {"stopped_by": stop["why"], "url": server.page_url, "saved": save, "priority": priority, **view.summary()}
+    summary = {
+        "stopped_by": stop["why"],
+        "url": server.page_url,
+        "saved": save,
+        "priority": priority,
+        "cpus": cpus,
+        **view.summary(),
+    }
     if json_events:
         print(json.dumps({"event": "summary", **summary}), flush=True)
     else:

@@ -80,5 +80,9 @@ def test_systemd_units_have_the_rt_limits(unit, rig):
     assert service["KillSignal"] == "SIGINT"
     assert service["ExecStart"].endswith(f"--rig /etc/teleimpedance/{rig}")
     assert (DEPLOY / rig).exists()
-    prio = load_rig(DEPLOY / rig).rt.sched_fifo_priority
+    prio = (
+        load_rig(DEPLOY / rig)
+        .rt.for_role(unit.removeprefix("teleimpedance-").removesuffix(".service"))
+        .sched_fifo_priority
+    )
     assert 0 < prio <= int(service["LimitRTPRIO"])
