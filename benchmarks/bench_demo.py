@@ -1,0 +1,262 @@
+"""The demo as the loops see it: `teleimpedance demo --headless` N times per variant, interleaved, and the figures.
+
+    .venv/bin/python benchmarks/bench_demo.py [--runs 5] [--seconds 20] [--variants rt,no-rt]
+        [--baseline TREE] [--out runs/bench-demo-<time>] [--json FILE] [--markdown FILE]
+
+Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same
+with ``--no-rt``; ``--baseline TREE`` adds ``base``, another checkout's own ``.venv/bin/teleimpedance demo`` (e.g.
+main before a change), run in the same rounds. Each round runs every variant once, in turn, so drift in the
+machine's load spreads over all of them.
+
+Per run, from the demo's own ``summary.json`` (runtime/apps/demo/report.py): follower and master overrun rate
+(overruns / ticks), loop rate (the base rate times the share of periods the scheduler ran: it skips the ones it
+could not), tick execution p99, one-way master → follower p50/p99 (pings) and command age p50/p99 (every command,
+on the follower); from ``/proc/<pid>/stat`` while it runs: the CPU share of each process (follower, master,
+recorder, the supervisor), utime + stime over the sampled window. The 1-minute load average is read before each
+run. Printed: per variant the median and [min–max] of each figure; ``--markdown`` writes that table for
+docs/benchmarks.md (with the date, the machine's CPUs and the load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+HERE = Path(__file__).resolve().parent
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_ticks(pid: int) -> int | None:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[11]) + int(fields[12])  # utime, stime (fields 14 and 15 of stat)
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return [int(x) for x in fh.read().split()]
+    except OSError:
+        return []
+
+
+class CpuSampler:
+    """Samples the CPU ticks of a process and its children every ``interval_s``; the share of one CPU each used
+    between its first and last sample (so the figure covers the steady run, not the start-up and shutdown)."""
+
+    def __init__(self, root: int, interval_s: float = 0.5) -> None:
+        self.root, self.interval_s = root, interval_s
+        self.first: dict[int, tuple[float, int]] = {}
+        self.last: dict[int, tuple[float, int]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> CpuSampler:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            now = time.monotonic()
+            for pid in [self.root, *_children(self.root)]:
+                ticks = _cpu_ticks(pid)
+                if ticks is None:
+                    continue
+                self.first.setdefault(pid, (now, ticks))
+                self.last[pid] = (now, ticks)
+
+    def stop(self) -> dict[int, float]:
+        self._stop.set()
+        self._thread.join()
+        out = {}
+        for pid, (t0, c0) in self.first.items():
+            t1, c1 = self.last[pid]
+            if t1 - t0 >= 1.0:
+                out[pid] = 100.0 * (c1 - c0) / CLK_TCK / (t1 - t0)
+        return out
+
+
+def _loop(summary: dict, side: str) -> dict:
+    """Overrun rate, loop rate and tick p99 of one daemon, from the timing rows (present on older trees too)."""
+    rows = (summary.get("timing") or {}).get(side) or {}
+    loop, tick = rows.get("_loop") or {}, rows.get("tick") or {}
+    ticks, skipped = loop.get("ticks") or 0, loop.get("skipped_periods") or 0
+    rate = tick.get("rate_hz") or 1000.0
+    return {
+        "overrun_pct": 100.0 * loop.get("overruns", 0) / ticks if ticks else None,
+        "loop_hz": rate * ticks / (ticks + skipped) if ticks else None,
+        "tick_p99_us": tick.get("exec_p99_us"),
+    }
+
+
+def figures(summary: dict, cpu: dict[int, float], supervisor: int) -> dict:
+    lat = summary.get("latency_ms") or {}
+    f, m = _loop(summary, "follower"), _loop(summary, "master")
+    pids = summary.get("pids") or {}
+    rt = summary.get("rt") or {}
+    return {
+        "ok": summary.get("ok"),
+        "follower_overrun_pct": f["overrun_pct"],
+        "master_overrun_pct": m["overrun_pct"],
+        "follower_loop_hz": f["loop_hz"],
+        "master_loop_hz": m["loop_hz"],
+        "follower_tick_p99_us": f["tick_p99_us"],
+        "master_tick_p99_us": m["tick_p99_us"],
+        "one_way_p50_ms": lat.get("one_way_p50"),
+        "one_way_p99_ms": lat.get("one_way_p99"),
+        "command_age_p50_ms": lat.get("command_age_p50"),
+        "command_age_p99_ms": lat.get("command_age_p99"),
+        **{f"cpu_{name}_pct": cpu.get(pid) for name, pid in pids.items()},
+        "cpu_supervisor_pct": cpu.get(supervisor),
+        "rt_applied": {side: sum(": applied" in line for line in lines or []) for side, lines in rt.items()},
+    }
+
+
+COLUMNS = [
+    ("follower_overrun_pct", "F overruns %", ".2f"),
+    ("master_overrun_pct", "M overruns %", ".2f"),
+    ("follower_loop_hz", "F loop Hz", ".1f"),
+    ("master_loop_hz", "M loop Hz", ".1f"),
+    ("follower_tick_p99_us", "F tick p99 µs", ".0f"),
+    ("master_tick_p99_us", "M tick p99 µs", ".0f"),
+    ("one_way_p50_ms", "one-way p50 ms", ".2f"),
+    ("one_way_p99_ms", "one-way p99 ms", ".2f"),
+    ("command_age_p50_ms", "cmd age p50 ms", ".2f"),
+    ("command_age_p99_ms", "cmd age p99 ms", ".2f"),
+    ("cpu_follower_pct", "CPU F %", ".0f"),
+    ("cpu_master_pct", "CPU M %", ".0f"),
+    ("cpu_recorder_pct", "CPU rec %", ".0f"),
+    ("cpu_supervisor_pct", "CPU sup %", ".0f"),
+    ("load_1min", "load (1 min)", ".2f"),
+]
+
+
+def median_range(values: list, fmt: str) -> str:
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "-"
+    med = statistics.median(vals)
+    if len(vals) == 1:
+        return format(med, fmt)
+    return f"{format(med, fmt)} [{format(min(vals), fmt)}–{format(max(vals), fmt)}]"
+
+
+def aggregate(runs: list[dict], variants: list[str]) -> dict[str, dict[str, str]]:
+    out = {}
+    for v in variants:
+        mine = [r for r in runs if r["variant"] == v]
+        out[v] = {"runs": f"{sum(bool(r.get('ok')) for r in mine)}/{len(mine)}"}
+        for key, _label, fmt in COLUMNS:
+            out[v][key] = median_range([r.get(key) for r in mine], fmt)
+    return out
+
+
+def markdown(table: dict[str, dict[str, str]], args, loads: list[float]) -> str:
+    head = ["variant", "runs ok", *[label for _k, label, _f in COLUMNS]]
+    lines = [
+        f"`benchmarks/bench_demo.py --runs {args.runs} --seconds {args.seconds:g}` on "
+        f"{time.strftime('%Y-%m-%d %H:%M')} UTC, {os.cpu_count()} CPUs, load average (1 min) before the runs "
+        f"{min(loads):.2f}–{max(loads):.2f} (median {statistics.median(loads):.2f}); medians [min–max] over the runs:",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for v, row in table.items():
+        lines.append("| " + " | ".join([v, row["runs"], *[row[k] for k, _l, _f in COLUMNS]]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def run_once(cmd: list[str], out: Path, seconds: float, cwd: Path) -> tuple[dict, dict[int, float], int]:
+    """``cmd`` is the CLI and the demo's extra arguments."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "stdout.log", "w") as log:
+        proc = subprocess.Popen(
+            [cmd[0], "demo", "--headless", "--duration", f"{seconds:g}", "--out", str(out), *cmd[1:]],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=cwd,
+        )
+        sampler = CpuSampler(proc.pid).start()
+        try:
+            proc.wait(timeout=seconds + 180)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        cpu = sampler.stop()
+    path = out / "summary.json"
+    summary = json.loads(path.read_text()) if path.exists() else {"ok": False, "error": "no summary.json"}
+    return summary, cpu, proc.pid
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=5, help="runs per variant (default 5)")
+    ap.add_argument("--seconds", type=float, default=20.0, help="demo duration per run, s (default 20)")
+    ap.add_argument("--variants", default="rt,no-rt", help="comma-separated: rt, no-rt (default both)")
+    ap.add_argument("--baseline", default=None, metavar="TREE", help="also run TREE/.venv/bin/teleimpedance demo")
+    ap.add_argument("--out", default=None, help="folder for the runs (default runs/bench-demo-<time>)")
+    ap.add_argument("--json", default=None, help="write every run's figures and the table to FILE")
+    ap.add_argument("--markdown", default=None, help="write the table (for docs/benchmarks.md) to FILE")
+    args = ap.parse_args()
+    if args.runs < 1 or not 1.0 <= args.seconds <= 600.0:
+        ap.error("--runs must be at least 1 and --seconds between 1 and 600")
+    here_cli = str(Path(sys.executable).parent / "teleimpedance")
+    commands: dict[str, tuple[list[str], Path]] = {}
+    for v in [x.strip() for x in args.variants.split(",") if x.strip()]:
+        if v not in ("rt", "no-rt"):
+            ap.error(f"unknown variant {v!r}: rt, no-rt")
+        commands[v] = ([here_cli, *(["--no-rt"] if v == "no-rt" else [])], HERE.parent)
+    if args.baseline:
+        tree = Path(args.baseline).resolve()
+        cli = tree / ".venv" / "bin" / "teleimpedance"
+        if not cli.exists():
+            ap.error(f"--baseline {tree}: no {cli} (run make sync there)")
+        commands["base"] = ([str(cli)], tree)
+    out = Path(args.out or f"runs/bench-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+    console = Console()
+    runs: list[dict] = []
+    with Progress(console=console) as progress:
+        job = progress.add_task("demo runs", total=args.runs * len(commands))
+        for i in range(args.runs):
+            for v, (cmd, cwd) in commands.items():
+                load = os.getloadavg()[0]
+                progress.update(job, description=f"round {i + 1}/{args.runs}: {v} (load {load:.2f})")
+                summary, cpu, sup = run_once(cmd, out / f"{i:02d}-{v}", args.seconds, cwd)
+                row = {"variant": v, "round": i, "load_1min": load, **figures(summary, cpu, sup)}
+                runs.append(row)
+                progress.advance(job)
+    table = aggregate(runs, list(commands))
+    t = Table(title=f"demo, {args.runs} × {args.seconds:g} s per variant, interleaved: median [min–max]")
+    t.add_column("figure")
+    for v in commands:
+        t.add_column(v, justify="right")
+    t.add_row("runs ok", *[table[v]["runs"] for v in commands])
+    for key, label, _fmt in COLUMNS:
+        t.add_row(label, *[table[v][key] for v in commands])
+    console.print(t)
+    loads = [r["load_1min"] for r in runs]
+    md = markdown(table, args, loads)
+    if args.markdown:
+        Path(args.markdown).write_text(md)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"runs": runs, "table": table, "markdown": md}, indent=2))
+    console.print(f"runs in {out}/", highlight=False)
+    return 0 if all(r.get("ok") for r in runs) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
