@@ -10,6 +10,9 @@ force is unique, so the stub's force log tells when the servo applied it).
 
 SenseGlove: write() and read() cost on the control thread at 1 kHz, and the achieved haptic send rate against
 the 200 Hz limit.
+
+Both: the same read() and write() hot and cold (:mod:`teleimpedance.runtime.apps.hot_cold`: back to back, and
+each after a 1 ms sleep as in the loop) in the same run, under ``hot_cold``.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from teleimpedance.drivers.touchx import TouchX
 from teleimpedance.hal_sim.stubs.build import build_stub
 from teleimpedance.hal_sim.stubs.hd_control import ENV_VAR, HdStubControl
 from teleimpedance.hal_sim.stubs.sg_control import SgStub
+from teleimpedance.runtime.apps.hot_cold import hot_cold
+from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
 from teleimpedance.runtime.clock import RealClock
 from teleimpedance.runtime.hal import GloveCommand
 
@@ -74,6 +79,7 @@ def bench_touchx(seconds: float) -> dict:
     time.sleep(0.1)
     stats = dev.host_stats()
     _, stamps, forces, _ = control.forces(since=start_count)
+    hc = hot_cold({"touchx read": dev.read, "touchx write": lambda: dev.write([0.01, 0.0, 0.0])}, cold_calls=300)
     dev.finalize()
     control.close()
     # Latency: for each written value, the first servo frame that applied it after it was written.
@@ -105,6 +111,7 @@ def bench_touchx(seconds: float) -> dict:
         "write_to_force_latency_us_p99": pct(latency, 99) if latency else float("nan"),
         "writes_superseded_before_a_servo_frame": superseded,
         "writes": len(written),
+        "hot_cold": hc,
     }
 
 
@@ -134,6 +141,8 @@ def bench_senseglove(seconds: float) -> dict:
         write_ns.append(t2 - t1)
     elapsed = time.monotonic() - t_begin
     sends = len(stub.records(start, call="send"))
+    cmd = GloveCommand(np.full(5, 0.3))
+    hc = hot_cold({"senseglove read": glove.read, "senseglove write": lambda: glove.write(cmd)}, cold_calls=300)
     glove.finalize()
     return {
         "read_us_p50": pct(read_ns, 50) / 1e3,
@@ -144,6 +153,7 @@ def bench_senseglove(seconds: float) -> dict:
         "haptic_rate_limit_hz": 200.0,
         "send_rate_ratio": sends / elapsed / 200.0,
         "coalesced": glove.stats["coalesced"],
+        "hot_cold": hc,
     }
 
 
@@ -156,6 +166,9 @@ def main() -> int:
     for section, values in results.items():
         print(section)
         for key, value in values.items():
+            if key == "hot_cold":
+                print(hot_cold_report("  per call, hot and cold (after one 1 ms loop period):", value))
+                continue
             print(f"  {key:38s} {value:10.2f}" if isinstance(value, float) else f"  {key:38s} {value:10d}")
     if args.json:
         with open(args.json, "w") as f:

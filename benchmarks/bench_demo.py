@@ -120,7 +120,7 @@ def figures(summary: dict, cpu: dict[int, float], supervisor: int) -> dict:
         "one_way_p99_ms": lat.get("one_way_p99"),
         "command_age_p50_ms": lat.get("command_age_p50"),
         "command_age_p99_ms": lat.get("command_age_p99"),
-        **{f"cpu_{name}_pct": cpu.get(pid) for name, pid in pids.items()},
+        **{f"cpu_{name}_pct": cpu.get(pids.get(name, -1)) for name in ("follower", "master", "recorder")},
         "cpu_supervisor_pct": cpu.get(supervisor),
         "rt_applied": {side: sum(": applied" in line for line in lines or []) for side, lines in rt.items()},
     }

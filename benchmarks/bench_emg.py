@@ -16,6 +16,8 @@ Everything is measured side by side in one run:
    must arrive (count = rate x seconds + 1, stamps exactly one period apart). Then the device-host path: a
    producer process writes 1 kHz blocks into the shared-memory ring at 10x real time while this process
    reads it, for the same ``--seconds`` of samples.
+4. Hot and cold (:mod:`teleimpedance.runtime.apps.hot_cold`): the per-sample Luo and Fukuda pushes and the
+   Fukuda task step (HAL read included) back to back and each after a 1 ms sleep, what the 1 kHz loop sees.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from scipy import signal
 
 from teleimpedance.drivers.myo.ring import EmgRing
 from teleimpedance.hal_sim.memory import MemoryEmg
+from teleimpedance.runtime.apps.hot_cold import hot_cold
+from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
 from teleimpedance.runtime.clock import VirtualClock
 from teleimpedance.runtime.hal import create
 from teleimpedance.runtime.scheduler import Scheduler
@@ -234,6 +238,40 @@ def bench_ring(seconds: float, speedup: float = 10.0) -> dict:
         ring.close()
 
 
+def bench_hot_cold(x_counts: np.ndarray, x_volts: np.ndarray) -> dict:
+    """Per call hot and cold: each call takes the next sample (cycling), as the loop does once per tick."""
+    luo = LuoPipeline(LuoParams(u_scale=180.0, rho_min=0.07, rho_max=0.93, a_min=200.0, a_max=1500.0))
+    fk_params = FukudaParams(rest_mean=(1e-5,) * 8, mvc=(3e-4,) * 8)
+    fk = FukudaPipeline(fk_params)
+    counts, volts = x_counts.tolist(), x_volts.tolist()
+    sensor = MemoryEmg(MemoryEmg.Settings(rate_hz=1000.0))
+    sensor.configure()
+    task = FukudaEmgTask(sensor, fk_params)
+    if hasattr(task, "start"):
+        task.start(0)
+    k = [0, 0, 0]
+
+    def luo_push() -> None:
+        k[0] += 1
+        luo.push_sample(counts[k[0] % len(counts)])
+
+    def fukuda_push() -> None:
+        k[1] += 1
+        fk.push_sample(volts[k[1] % len(volts)])
+
+    def fukuda_step() -> None:
+        k[2] += 1
+        i = k[2] % len(x_volts)
+        sensor.push(np.array([k[2]]), x_volts[i : i + 1])
+        task.step(k[2], 1e-3)
+
+    return hot_cold(
+        {"luo push_sample": luo_push, "fukuda push_sample": fukuda_push, "fukuda task step (+read)": fukuda_step},
+        hot_calls=2000,
+        cold_calls=300,
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--samples", type=int, default=20000, help="samples per timing series (default 20000)")
@@ -254,6 +292,7 @@ def main() -> int:
     results = {"filter": bench_filter(x_volts), "pipelines": bench_pipelines(x_counts, x_volts)}
     results["acquisition"] = bench_acquisition(args.seconds)
     results["ring"] = bench_ring(args.seconds)
+    results["hot_cold"] = bench_hot_cold(x_counts, x_volts)
 
     print("per 8-channel sample, µs (p50 / p99 / max; blocks: amortised p50)")
     for section in ("filter", "pipelines"):
@@ -278,6 +317,7 @@ def main() -> int:
         f"shared-memory ring at 1 kHz x{r['speedup']:g}: received {r['received']} of {r['samples']}, in order "
         f"{r['in_order']}, overrun {r['overrun']}, read_new p50 {r['read_new']['p50']:.2f} µs"
     )
+    print(hot_cold_report("per call, hot (back to back) and cold (after one 1 ms loop period):", results["hot_cold"]))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)

@@ -6,7 +6,8 @@ Both evaluate the paper's F_r system (5×5 table, same terms) on the same novel 
 scikit-fuzzy's input cache never hits). Rounds alternate the two so a noisy moment hits both. Targets
 (issue #3): ``evaluate`` at most 20 µs median and at least 100× faster than scikit-fuzzy.
 Also reports the largest disagreement between the two on the inputs used (scikit-fuzzy samples its
-universe, ours is exact, so the difference shrinks as ``--sk-points`` grows).
+universe, ours is exact, so the difference shrinks as ``--sk-points`` grows). Beside them, ``evaluate`` hot and
+cold (:mod:`teleimpedance.runtime.apps.hot_cold`: each call after a 1 ms sleep, what the follower's loop sees).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import warnings
 
 import numpy as np
 
+from teleimpedance.runtime.apps.hot_cold import hot_cold
+from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
 from teleimpedance.tasks.fuzzy import default_stiffness_identifier
 
 
@@ -114,6 +117,9 @@ def main() -> int:
         f"speed-up (median of per-round ratios): {report['speedup_median_of_rounds']:.0f}×   "
         f"max |ours − skfuzzy| on these inputs: {worst:.2e} N"
     )
+    inputs = iter(rng.uniform(0.0, 1.0, (4000, 2)).tolist() * 2)
+    report["hot_cold"] = hot_cold({"evaluate": lambda: system.evaluate(*next(inputs))}, hot_calls=2000, cold_calls=300)
+    print(hot_cold_report("per call, hot (back to back) and cold (after one 1 ms loop period):", report["hot_cold"]))
     ok = e["p50"] <= 20.0 and report["speedup_median_of_rounds"] >= 100.0
     print("targets (p50 <= 20 µs, >= 100× faster):", "met" if ok else "NOT met")
     if args.json:

@@ -7,7 +7,9 @@ window, then the DCP stiffness transition and holding; released at the end. Time
 (perf_counter_ns around the call only), reported over all steps and per phase (free / identification window /
 adaptive hold), plus the one step that closes the window and runs both fuzzy systems. Also the same steps
 through ``HandControl.step`` on an in-memory hand (HAL read + write included), and position mode beside
-adaptive mode in the same run. Target (issue #3): at most 100 µs median per step. The paper's adaptive
+adaptive mode in the same run. Beside them, hot and cold per call (:mod:`teleimpedance.runtime.apps.hot_cold`:
+back to back, and each after a 1 ms sleep, what the follower's loop sees) of the adaptive update and the
+task. Target (issue #3): at most 100 µs median per step. The paper's adaptive
 method took 54.6 ms per cycle.
 """
 
@@ -22,6 +24,8 @@ import time
 import numpy as np
 
 from teleimpedance.hal_sim.memory import MemoryHand
+from teleimpedance.runtime.apps.hot_cold import hot_cold
+from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
 from teleimpedance.runtime.hal import HandState
 from teleimpedance.runtime.ports import FixedAuthority, Port
 from teleimpedance.tasks.dcp import Dcp
@@ -89,6 +93,36 @@ def time_task(n: int, dcp: Dcp) -> list[float]:
     return times
 
 
+def cold_figures(dcp: Dcp, calls: int = 2300) -> dict:
+    """Hot and cold µs per adaptive update and per task step, on the synthetic grasp (each call the next step)."""
+    forces = trace(calls)
+    targets = np.clip(np.linspace(0.0, 1.2, calls)[:, None], 0, UPPER)
+    p = HandPipeline(np.zeros(6), UPPER, HandPipelineParams(mode="adaptive"), dcp=dcp)
+    states = [HandState(0.5 * targets[k], np.zeros(6), forces[k], k * MS) for k in range(calls)]
+    k = [0, 0]
+
+    def update() -> None:
+        i = min(k[0], calls - 1)
+        k[0] += 1
+        p.update(states[i], targets[i], k[0] * MS, 1e-3)
+
+    stamp = [0]
+    hand = MemoryHand(clock=lambda: stamp[0])
+    hand.configure()
+    hand.activate()
+    pipeline = HandPipeline(hand.limits.lower, hand.limits.upper, HandPipelineParams(mode="adaptive"), dcp=dcp)
+    target = Port("target", HandTarget(np.full(6, 1.0), "adaptive"))
+    task = HandControl(hand, pipeline, target=target, authority=FixedAuthority(), clock=lambda: stamp[0])
+
+    def task_step() -> None:
+        k[1] += 1
+        stamp[0] = k[1] * MS
+        hand.inject(forces=forces[min(k[1], calls - 1)])
+        task.step(k[1] * MS, 1e-3)
+
+    return hot_cold({"adaptive update": update, "task.step (MemoryHand)": task_step}, hot_calls=1000, cold_calls=300)
+
+
 def stats(values: list[float]) -> dict:
     a = np.asarray(values)
     return {
@@ -139,6 +173,8 @@ def main() -> int:
     )
     line("position update (baseline)", report["position_update_us"])
     line("task.step with MemoryHand (HAL incl.)", report["task_step_with_memory_hand_us"])
+    report["hot_cold"] = cold_figures(dcp)
+    print(hot_cold_report("per call, hot (back to back) and cold (after one 1 ms loop period):", report["hot_cold"]))
     p50 = report["adaptive_update_us"]["p50"]
     print(
         f"target p50 <= 100 µs: {'met' if p50 <= 100.0 else 'NOT met'}; "

@@ -21,6 +21,8 @@ The driver only moves on when it is polled, so each transaction ends at the firs
 the *poll-bound* limit is 1 / sum_i(ceil(t_i / P) * P) for transactions of wire time t_i polled every P
 (printed too). At 1 kHz both layouts round up to 9 ms per state (split: 3 + 6 ticks; block: 9 ticks), so
 the block layout (8.25 ms of wire) can reach at most 91.7 % of its wire limit and the split layout 84.8 %.
+Per layout, ``read()`` is also timed hot and cold (:mod:`teleimpedance.runtime.apps.hot_cold`: back to back, and
+each after a 1 ms sleep, as the 1 kHz loop calls it).
 """
 
 from __future__ import annotations
@@ -94,6 +96,10 @@ def measure(link: str, block: bool, poll_hz: int, seconds: float, baudrate: int)
     ticks = sum(math.ceil(n * byte_s * poll_hz - 1e-9) for n in hand.feedback_transaction_bytes())
     result["poll_bound_hz"] = poll_hz / ticks
     result["ratio_to_poll_bound"] = result["measured_hz"] / result["poll_bound_hz"]
+    if poll_hz == 1000:
+        from teleimpedance.runtime.apps.hot_cold import hot_cold
+
+        result["hot_cold"] = hot_cold({"read": hand.read}, hot_calls=1000, cold_calls=300)
     hand.finalize()
     return result
 
@@ -182,6 +188,11 @@ def main() -> int:
         )
     else:
         console.print(f"[{'green' if verdict else 'red'}]{'PASS' if verdict else 'MISS'}[/]: {figures}")
+    from teleimpedance.runtime.apps.hot_cold import line
+
+    for r in results:
+        if "hot_cold" in r:
+            print(line(f"{r['layout']} read()", r["hot_cold"]["read"]))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(

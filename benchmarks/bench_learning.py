@@ -9,6 +9,8 @@ Targets:
   what it saves); the skill task (player + take-over) at 200 Hz on the real clock with no overrun;
 - ELM predict of one sample ≤ 10 µs; fit of 20 demos × 300 samples at L = 100 ≤ 50 ms (beside ``pinv(H) @ T``).
 Rounds alternate ours and the reference so a noisy moment hits both; medians of per-round medians are reported.
+Beside them, hot and cold per call (:mod:`teleimpedance.runtime.apps.hot_cold`) of the per-tick calls, cold after
+a sleep of one period of the 200 Hz loop they run in (5 ms).
 """
 
 from __future__ import annotations
@@ -136,6 +138,28 @@ def main() -> int:
         pinvs.append(per_call_us(lambda: np.linalg.pinv(elm.hidden(X)) @ T, 3) / 1e3)
     out["elm"].update({"fit_20x300_L100_ms": statistics.median(fits), "pinv_reference_ms": statistics.median(pinvs)})
 
+    from teleimpedance.runtime.apps.hot_cold import hot_cold
+    from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
+
+    lwr = LocallyWeightedRegression(fit.bandwidth).fit(np.tile(fit.times, 3), fit.aligned.reshape(-1, 4))
+    queries, k = iter(np.tile(tq, 100)), [0]
+    player.restart()
+
+    def skill_step() -> None:
+        k[0] += 1
+        player.step(k[0] * 5_000_000, 0.005)
+        sw.step(k[0] * 5_000_000, 0.005)
+
+    out["hot_cold"] = hot_cold(
+        {
+            "LWR predict_one": lambda: lwr.predict_one(next(queries)),
+            "skill step (player + take-over)": skill_step,
+            "ELM predict one": lambda: elm.predict(x0),
+        },
+        hot_calls=2000,
+        cold_calls=200,
+        period_s=0.005,
+    )
     d, lw, e, s = out["dtw_300x4"], out["lwr"], out["elm"], out["skill_step"]
     print("learning from demonstration (medians of per-round medians)")
     print(
@@ -157,6 +181,7 @@ def main() -> int:
         f"fit 20×300 L=100 {e['fit_20x300_L100_ms']:.1f} ms "
         f"(target ≤ 50; pinv(H) @ T {e['pinv_reference_ms']:.1f} ms)"
     )
+    print(hot_cold_report("per call, hot (back to back) and cold (after one 5 ms loop period):", out["hot_cold"]))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2)

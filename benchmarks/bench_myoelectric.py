@@ -14,6 +14,8 @@ Measured side by side in one run:
    motion decision enters the set and asks for a relearn: one is always in flight); ``inline`` the same
    relearning in the loop (what the worker avoids). Reported: overruns, tick execution p50 / p99 / max,
    relearns done.
+3. Hot and cold per call (:mod:`teleimpedance.runtime.apps.hot_cold`): the posterior, the determination and the
+   master's step back to back and each after a 1 ms sleep, what the 1 kHz loop sees.
 """
 
 from __future__ import annotations
@@ -75,6 +77,37 @@ def calls(models, samples: int) -> dict[str, dict[str, float]]:
 
     stp = per_call(step, samples)
     return {"llgmn_posterior": summary(post), "determination": summary(det), "master_step_two_arms": summary(stp)}
+
+
+def cold_figures(models) -> dict:
+    """Hot and cold µs per call of the three per-tick calls (each call the next pattern, cycling)."""
+    import itertools
+
+    from teleimpedance.runtime.apps.hot_cold import hot_cold
+
+    net = models["right"].net
+    xs = models["right"].teacher_x[np.random.default_rng(1).integers(0, 120, 500)].tolist()
+    it, it2, it3 = itertools.cycle(xs), itertools.cycle([net.posterior(x) for x in xs]), itertools.cycle(xs)
+    ports = {"left": Port("l"), "right": Port("r")}
+    master = MyoelectricMaster(ports, models, TaskModel(load_task_model()))
+    t = [0]
+
+    def step() -> None:
+        x = next(it3)
+        ports["left"].write(EmgPattern(0.4, tuple(x)), t[0])
+        ports["right"].write(EmgPattern(0.4, tuple(x)), t[0])
+        master.step(t[0], 0.001)
+        t[0] += 1_000_000
+
+    return hot_cold(
+        {
+            "LLGMN posterior": lambda: net.posterior(next(it)),
+            "determination": lambda: determine(next(it2), 0.4, RIGHT_ARM),
+            "master step, two arms": step,
+        },
+        hot_calls=2000,
+        cold_calls=300,
+    )
 
 
 def recorded_patterns(models, seconds: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -157,6 +190,7 @@ def main() -> None:
     result = {
         "calls": calls(models, args.samples),
         "loop": [loop(models, args.seconds, m, patterns) for m in ("none", "default", "worker", "inline")],
+        "hot_cold": cold_figures(models),
     }
     for name, s in result["calls"].items():
         print(f"{name:<24} median {s['median_us']:7.2f} µs   p99 {s['p99_us']:7.2f} µs")
@@ -167,6 +201,9 @@ def main() -> None:
             f"{r['mode']:<8}{r['ticks']:>8}{r['overruns']:>10}{t['p50']:>10.1f}{t['p99']:>10.1f}{t['max']:>11.1f}"
             f"{r['relearns']:>10}"
         )
+    from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
+
+    print(hot_cold_report("per call, hot (back to back) and cold (after one 1 ms loop period):", result["hot_cold"]))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=2)

@@ -10,6 +10,9 @@ Each repeat closes the hand on the object (from open, so contacts form during th
 - ``device_loop``: what a lockstep experiment does per 1 ms tick: ``hand.read()``, ``hand.write()`` of a
   torque command, one world step.
 
+Beside them, hot and cold per call (:mod:`teleimpedance.runtime.apps.hot_cold`): ``mj_step``, ``SimWorld.step``
+and the device tick, back to back and each after a 1 ms sleep (what the follower's 1 kHz loop sees).
+
 Reported: the median real-time factor (simulated s per wall s) over repeats, with the min and max, and the
 median µs per step. Target (issue #3): at least 10x for the hand and one object at 1 ms; it applies to the
 simulation itself (the three firmware modes). ``device_loop`` is reported beside it to show what the HAL's
@@ -28,6 +31,7 @@ import numpy as np
 
 from teleimpedance.hal_sim.hand import SimHand
 from teleimpedance.hal_sim.objects import OBJECT_NAMES
+from teleimpedance.runtime.apps.hot_cold import hot_cold, report
 from teleimpedance.runtime.hal import HandCommand
 
 TARGET_RTF = 10.0
@@ -71,6 +75,26 @@ def run_mode(mode: str, obj: str, seconds: float) -> float:
     return time.perf_counter() - start
 
 
+def cold_figures(obj: str) -> dict:
+    """Hot and cold µs per call of the physics step, the world step and one device tick, on a closing hand."""
+    hand = SimHand(SimHand.Settings(object=obj))
+    hand.configure()
+    hand.activate()
+    world = hand.world
+    cmd = HandCommand(np.zeros(6), torques=np.array([0.08, 0.08, 0.08, 0.08, 0.0, 0.0]))
+    hand.write(cmd)
+    model, data = world.model, world.data
+
+    def device_tick() -> None:
+        hand.read()
+        hand.write(cmd)
+        world.step()
+
+    return hot_cold(
+        {"mj_step": lambda: mujoco.mj_step(model, data), "SimWorld.step": world.step, "device tick": device_tick}
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--object", default="soft_bottle", choices=OBJECT_NAMES)
@@ -100,6 +124,8 @@ def main() -> int:
         print(f"{mode} runs at {results[mode]['rtf_median'] / floor:.2f} of the bare-physics speed")
     hal_us = results["device_loop"]["us_per_step"] - results["torque"]["us_per_step"]
     print(f"hand.read() + hand.write() add {hal_us:.1f} us per tick on top of the world step")
+    cold = cold_figures(args.object)
+    print(report("\nper call, hot (back to back) and cold (after one 1 ms loop period):", cold))
     worst = min(results[m]["rtf_median"] for m in ("torque", "position", "force_limited"))
     verdict = "meets" if worst >= TARGET_RTF else "MISSES"
     print(f"slowest simulation mode {worst:.1f}x real time: {verdict} the {TARGET_RTF:g}x target")
@@ -112,6 +138,7 @@ def main() -> int:
                     "repeats": args.repeats,
                     "target_rtf": TARGET_RTF,
                     "results": results,
+                    "hot_cold": cold,
                 },
                 fh,
                 indent=2,

@@ -5,7 +5,8 @@ beside a plain copy of a frame, and the real MediaPipe tracker end to end on a v
 
 Targets (issue #14): the angle computation ≤ 20 µs per frame (both arms); the tracker host delivers frames to the
 loop without blocking it (a read copies one ring slot: compared with ``ndarray.copy()`` of a frame's joints in the
-same run). Rounds alternate the measurements so a noisy moment hits all; medians of per-round medians.
+same run). Rounds alternate the measurements so a noisy moment hits all; medians of per-round medians. Beside
+them, hot and cold per call (:mod:`teleimpedance.runtime.apps.hot_cold`: each call after a 1 ms sleep).
 
 The end-to-end part (skipped with ``--e2e-s 0`` or without ``.venv-tracker``): the demo of teleoperation by
 posture with ``driver = "mediapipe"`` on a video OpenCV wrote (scikit-image's astronaut, swaying), read by the
@@ -70,8 +71,14 @@ def micro(rounds: int, calls: int) -> dict:
         results["switch"].append(per_call_us(switching, calls))
         results["ring_read"].append(per_call_us(ring.read_newest, calls))
         results["copy"].append(per_call_us(f.joints.copy, calls))
+    from teleimpedance.runtime.apps.hot_cold import hot_cold
+
+    out: dict = {k: statistics.median(v) for k, v in results.items()}
+    out["hot_cold"] = hot_cold(
+        {"angles": angles, "switch": switching, "ring read": ring.read_newest}, hot_calls=calls, cold_calls=300
+    )
     ring.close()
-    return {k: statistics.median(v) for k, v in results.items()}
+    return out
 
 
 WRITE_VIDEO = """
@@ -135,6 +142,9 @@ def main() -> int:
     print(f"hand-state switch, per frame               : {m['switch']:7.2f} µs")
     print(f"tracker ring read of the newest frame      : {m['ring_read']:7.2f} µs")
     print(f"  beside ndarray.copy() of a frame's joints: {m['copy']:7.2f} µs  (ratio {m['ring_read'] / m['copy']:.1f})")
+    from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
+
+    print(hot_cold_report("per call, hot (back to back) and cold (after one 1 ms loop period):", m["hot_cold"]))
     e2e = end_to_end(args.e2e_s)
     if e2e is not None:
         print(

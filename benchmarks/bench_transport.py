@@ -18,7 +18,9 @@ both ways (does traffic disturb the loop?) and the command age at the tick that 
 the child runs the real :class:`~teleimpedance.runtime.apps.daemons.follower.FollowerDaemon` (a memory hand, the
 hand pipeline, watchdog, state, feedback, pings and status on its own session) while this process commands it
 at 1 kHz through a master :class:`~teleimpedance.runtime.transport.session.Transport`: the whole follower loop
-under traffic, beside the bare idle loop of the foundation issue.
+under traffic, beside the bare idle loop of the foundation issue. Also, hot and cold per call
+(:mod:`teleimpedance.runtime.apps.hot_cold`: each call after a 1 ms sleep, what a 1 kHz loop sees): encoding a
+hand command, and encoding + ``put``.
 
 Targets (issue 4): zenoh one-way p50 ≤ 200 µs and p99 ≤ 1 ms. The machine is small and shared: read the
 ratios to UDP, measured in the same run, more than the absolute numbers.
@@ -329,6 +331,17 @@ def main() -> int:
     res = parent_conn.recv()
     master.close()
     results["loop"]["follower_daemon"] = res
+    # per call, as the loop pays it: the receiver's subscriber is still declared (it ignores these)
+    from teleimpedance.runtime.apps.hot_cold import hot_cold
+
+    results["hot_cold"] = hot_cold(
+        {
+            "wire.encode (hand command)": lambda: make(time.monotonic_ns()),
+            "zenoh put (132 B)": lambda: pub.put(make(time.monotonic_ns())),
+        },
+        hot_calls=1000,
+        cold_calls=300,
+    )
     parent_conn.send(None)
     proc.join(5)
     session.close()
@@ -439,6 +452,12 @@ def _report(results: dict) -> None:
     )
     ft.caption_justify = "left"
     console.print(ft)
+    from teleimpedance.runtime.apps.hot_cold import report as hot_cold_report
+
+    if "hot_cold" in results:
+        print(
+            hot_cold_report("per call, hot (back to back) and cold (after one 1 ms loop period):", results["hot_cold"])
+        )
 
 
 if __name__ == "__main__":

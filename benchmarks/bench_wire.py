@@ -20,16 +20,16 @@ any message's encode or decode median got more than 5 % slower (the noise margin
 from __future__ import annotations
 
 import argparse
-import gc
 import importlib.util
 import json
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
+
+from teleimpedance.runtime.apps.hot_cold import LOOP_PERIOD_S
 
 ROOT = Path(__file__).resolve().parents[1]
 MARGIN = 1.05
@@ -148,22 +148,11 @@ def calls(w, msg):
 
 
 def timed(fns: dict, rounds: int, sleep_s: float) -> dict[str, list[float]]:
-    """Per-call times (µs) of each ``fns`` entry, interleaved call by call, each after ``sleep_s`` if > 0."""
-    clock = time.perf_counter_ns
-    out: dict[str, list[float]] = {k: [] for k in fns}
-    items = list(fns.items())
-    gc.disable()
-    try:
-        for i in range(rounds):
-            for key, fn in items if i % 2 == 0 else items[::-1]:
-                if sleep_s:
-                    time.sleep(sleep_s)
-                t0 = clock()
-                fn()
-                out[key].append((clock() - t0) / 1e3)
-    finally:
-        gc.enable()
-    return out
+    """Per-call times (µs) of each ``fns`` entry, interleaved call by call, each after ``sleep_s`` if > 0 (the
+    shared hot/cold measurement: :func:`teleimpedance.runtime.apps.hot_cold.per_call_us`)."""
+    from teleimpedance.runtime.apps.hot_cold import per_call_us
+
+    return per_call_us(fns, rounds, sleep_s)
 
 
 def main() -> int:
@@ -190,7 +179,7 @@ def main() -> int:
             for _ in range(200):
                 fn()
         hot = timed(fns, args.hot, 0.0)
-        cold = timed(fns, args.cold, 0.001)
+        cold = timed(fns, args.cold, LOOP_PERIOD_S)
         row = {"message": name, "bytes": len(payloads["new"])}
         for mode, got in (("hot", hot), ("cold", cold)):
             for op in ("encode", "decode"):
