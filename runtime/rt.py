@@ -76,7 +76,20 @@ def _fifo(priority: int, table: str = "rt") -> RtStep:
         )
     except (OSError, AttributeError) as exc:
         return RtStep("SCHED_FIFO", False, f"priority {priority} failed: {exc}", knob)
-    return RtStep("SCHED_FIFO", True, f"priority {priority}", knob)
+    return RtStep("SCHED_FIFO", True, f"priority {priority}; {rt_throttling()}", knob)
+
+
+def rt_throttling(path: str = "/proc/sys/kernel/sched_rt_runtime_us") -> str:
+    """The kernel's RT throttling, which keeps a runaway SCHED_FIFO loop from taking a CPU whole (we never
+    change it; a machine with it off is named in the report)."""
+    try:
+        with open(path) as fh:
+            runtime_us = int(fh.read())
+    except (OSError, ValueError):
+        return "RT throttling unknown"
+    if runtime_us < 0:
+        return "RT throttling OFF (kernel.sched_rt_runtime_us = -1): a runaway loop would keep its CPU"
+    return f"RT throttling on ({runtime_us} µs of FIFO time per second)"
 
 
 def _affinity(cpus: list[int], table: str = "rt") -> RtStep:

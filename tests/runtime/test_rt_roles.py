@@ -112,3 +112,14 @@ def test_placement_on_one_cpu_pins_nothing_and_a_bad_role_is_refused():
     assert shared_cpus([0]) == [0] and "not pinned" in describe("master", [0])
     with pytest.raises(ValueError, match="role"):
         loop_cpus("recorder", [0, 1])
+
+
+def test_the_zenoh_check_covers_the_daemons_the_file_starts():
+    rt = {"zenoh_fifo_priority": 50, "follower": {"sched_fifo_priority": 80}}
+    hand = {"hand": {"kind": "hand", "driver": "memory"}}
+    follower_only = parse_rig({"rig": {"name": "f"}, "rt": rt, "devices": hand})
+    assert follower_only.rt.for_role("follower").zenoh_fifo_priority == 50
+    both = {**hand, "glove": {"kind": "glove", "driver": "memory"}}
+    with pytest.raises(ConfigError, match="the master's zenoh threads") as err:
+        parse_rig({"rig": {"name": "b"}, "rt": rt, "devices": both})  # this one starts a master, whose loop is not FIFO
+    assert err.value.key == "rt.zenoh_fifo_priority"

@@ -158,3 +158,56 @@ def test_without_privileges_every_step_says_why_and_what_enables_it():
     assert all(line.endswith(")") and "(enable: [rt.master]" in line for line in r["lines"] if "not applied" in line)
     # and nothing was changed behind the report's back
     assert all(v[:2] == [os.SCHED_OTHER, 0] for v in r["threads"].values())
+
+
+DAEMON_RIG = """
+[rig]
+name = "rt{port}"
+[rt]
+cpu_affinity = "auto"
+cpu_latency_us = 0
+zenoh_fifo_priority = 50
+[rt.follower]
+sched_fifo_priority = 80
+[follower]
+listen = ["tcp/127.0.0.1:{port}"]
+hand = "hand"
+[devices.hand]
+kind = "hand"
+driver = "memory"
+"""
+
+
+def _sched(pid: int) -> dict[str, tuple[int, int]]:
+    out = {}
+    for t in os.listdir(f"/proc/{pid}/task"):
+        tid = int(t)
+        with open(f"/proc/{pid}/task/{t}/comm") as fh:
+            out[f"{fh.read().strip()}:{t}"] = (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
+    return out
+
+
+@needs_root
+def test_the_follower_daemon_runs_its_own_rt_setup_and_lets_go_of_the_latency_request(tmp_path):
+    from teleimpedance.runtime.apps.daemons.process import DaemonProcess
+    from tests.conftest import free_port
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(DAEMON_RIG.format(port=free_port()))
+    with DaemonProcess("follower", str(rig), duration_s=30.0) as f:
+        started = f.wait_for(lambda e: e["event"] == "started", timeout=30)
+        pid = started["pid"]
+        threads = _sched(pid)
+        fds = [os.readlink(f"/proc/{pid}/fd/{x}") for x in os.listdir(f"/proc/{pid}/fd")]
+        f.stop()
+    summary = f.summary
+    main = threads[next(k for k in threads if k.endswith(f":{pid}"))]
+    assert main == (os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, 80)
+    zenoh = {k: v for k, v in threads.items() if k.split("-")[0] in {"app", "acc", "net", "rx", "tx"}}
+    assert zenoh and all(v == (os.SCHED_FIFO, 50) for v in zenoh.values())
+    assert "/dev/cpu_dma_latency" in fds  # held while the loop runs
+    lines = started["rt"]
+    assert any(line.startswith("CPU latency: applied") for line in lines)
+    assert any(line.startswith("zenoh threads: applied") for line in lines)
+    assert summary is not None and any(line.startswith("SCHED_FIFO: applied — priority 80") for line in summary["rt"])
+    assert [t["name"] for t in summary["timing"]["tasks"]][-1] == "rt_threads"  # last in the tick

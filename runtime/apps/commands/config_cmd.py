@@ -58,7 +58,24 @@ def _check(args) -> int:
         f"{args.file}: ok (rig {rig.rig.name!r}, {rig.scheduler.rate_hz} Hz, {devs}; "
         f"starts {', '.join(roles) or 'no daemon'})"
     )
+    for role in roles:
+        print(f"  {role} RT: {_rt_summary(rig.rt.for_role(role), role)}")
     return 0
+
+
+def _rt_summary(rt, role: str) -> str:
+    """What the ``role`` daemon's RT setup asks for on this machine (docs/rt.md), on one line."""
+    from teleimpedance.runtime.apps.rt_placement import available_cpus, loop_cpus
+
+    if rt.cpu_affinity == "auto":
+        cpus = loop_cpus(role, available_cpus())
+        where = f"CPU {cpus[0]} (auto, {len(available_cpus())} CPUs here)" if cpus else "not pinned (auto, 1 CPU)"
+    else:
+        where = f"CPUs {rt.cpu_affinity}" if rt.cpu_affinity else "any CPU"
+    loop = f"SCHED_FIFO {rt.sched_fifo_priority}" if rt.sched_fifo_priority else "SCHED_OTHER"
+    zenoh = f"zenoh threads FIFO {rt.zenoh_fifo_priority}" if rt.zenoh_fifo_priority else "zenoh threads untouched"
+    latency = f"CPU latency {rt.cpu_latency_us} µs" if rt.cpu_latency_us >= 0 else "no CPU latency request"
+    return f"loop {loop} on {where}, {zenoh}, mlockall {'on' if rt.mlockall else 'off'}, {latency}"
 
 
 def _defaults(args) -> int:

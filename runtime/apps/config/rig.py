@@ -230,9 +230,9 @@ def _rates(rig: RigConfig) -> dict[str, float]:
 
 
 def _check_rt(rig: RigConfig, path) -> None:
-    """Per daemon: zenoh's threads run below the loop (at or above it, a burst of network work would delay the
-    tick that runs the watchdog and the safe mode)."""
-    for role in ROLES:
+    """Per daemon the file can start (or both, for a file with no devices yet): zenoh's threads run below the loop
+    (at or above it, a burst of network work would delay the tick that runs the watchdog and the safe mode)."""
+    for role in startable_roles(rig, path, strict=False) or ROLES:
         rt = rig.rt.for_role(role)
         if rt.zenoh_fifo_priority and rt.zenoh_fifo_priority >= max(rt.sched_fifo_priority, 1):
             loop = (
