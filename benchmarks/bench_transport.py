@@ -337,7 +337,7 @@ def main() -> int:
     results["hot_cold"] = hot_cold(
         {
             "wire.encode (hand command)": lambda: make(time.monotonic_ns()),
-            "zenoh put (132 B)": lambda: pub.put(make(time.monotonic_ns())),
+            "wire.encode + zenoh put (132 B)": lambda: pub.put(make(time.monotonic_ns())),
         },
         hot_calls=1000,
         cold_calls=300,
