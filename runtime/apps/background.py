@@ -39,9 +39,10 @@ def lower_priority(nice: int) -> str:
     return f"nice {current} (asked for {nice})"
 
 
-def keep_off_loop_cpus() -> str:
-    """Move the calling thread to the CPUs the placement policy leaves free of loops; one line saying what holds."""
-    cpus = available_cpus()
+def keep_off_loop_cpus(cpus: list[int] | None = None) -> str:
+    """Move the calling thread to the CPUs the placement policy leaves free of loops; one line saying what holds.
+    ``cpus``: the CPUs to apply the policy to (default: those the thread may run on now)."""
+    cpus = sorted(cpus) if cpus is not None else available_cpus()
     rest = shared_cpus(cpus)
     if rest == cpus:
         return f"CPUs {cpus} (too few to keep any for the loops alone; a SCHED_FIFO loop preempts this process)"
