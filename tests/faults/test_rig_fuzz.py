@@ -14,6 +14,7 @@ from __future__ import annotations
 import gc
 import math
 import signal
+import types
 import typing
 
 import pytest
@@ -49,7 +50,11 @@ def catalog() -> list[tuple[str, str, object, object]]:
         model = RigConfig.model_fields[section].annotation
         assert isinstance(model, type) and issubclass(model, BaseModel)
         for key, field in model.model_fields.items():
-            if (section, key) not in FIXED:
+            sub = field.annotation
+            if isinstance(sub, type) and issubclass(sub, BaseModel):  # a nested table ([rt.follower]): its keys
+                for k, f in sub.model_fields.items():
+                    out.append((section, f"{key}.{k}", f.annotation, f.get_default(call_default_factory=True)))
+            elif (section, key) not in FIXED:
                 out.append((section, key, field.annotation, field.get_default(call_default_factory=True)))
     return out
 
@@ -74,6 +79,8 @@ def scalar(annotation) -> st.SearchStrategy:
     """A hostile value for ``annotation``, usually of its own type, sometimes of another."""
     origin = typing.get_origin(annotation)
     own: st.SearchStrategy
+    if origin is typing.Union or origin is types.UnionType:
+        return st.one_of(*(scalar(a) for a in typing.get_args(annotation)))
     if origin is typing.Literal:
         own = st.sampled_from(typing.get_args(annotation)) | st.sampled_from(HOSTILE_STRINGS)
     elif origin is typing.Annotated:
@@ -115,7 +122,11 @@ def rig_files(draw) -> dict:
     data = {k: dict(v) for k, v in BASE.items()}
     chosen = draw(st.lists(st.sampled_from(KEYS), min_size=1, max_size=3, unique_by=lambda k: (k[0], k[1])))
     for section, key, annotation, default in chosen:
-        data.setdefault(section, {})[key] = draw(scalar(annotation) | plausible(default))
+        table = data.setdefault(section, {})
+        *nested, name = key.split(".")
+        for part in nested:  # [rt.follower] and the like
+            table = table.setdefault(part, {})
+        table[name] = draw(scalar(annotation) | plausible(default))
     return data
 
 
@@ -143,8 +154,20 @@ def toml(data: dict) -> str:
                 lines += [f"{k} = {value(v)}" for k, v in dev.items()]
         else:
             lines.append(f"[{section}]")
-            lines += [f"{k} = {value(v)}" for k, v in table.items()]
+            lines += [f"{k} = {value(v)}" for k, v in table.items() if not _is_table(section, k, v)]
+            for k, v in table.items():
+                if _is_table(section, k, v):
+                    lines.append(f"[{section}.{k}]")
+                    lines += [f"{kk} = {value(vv)}" for kk, vv in v.items()]
     return "\n".join(lines) + "\n"
+
+
+def _is_table(section: str, key: str, v) -> bool:
+    """A nested table of the schema (``[rt.follower]``), written as its own TOML table."""
+    model = RigConfig.model_fields[section].annotation if section in RigConfig.model_fields else None
+    field = getattr(model, "model_fields", {}).get(key)
+    sub = field.annotation if field is not None else None
+    return isinstance(v, dict) and isinstance(sub, type) and issubclass(sub, BaseModel)
 
 
 @pytest.fixture
