@@ -58,7 +58,24 @@ def _check(args) -> int:
         f"{args.file}: ok (rig {rig.rig.name!r}, {rig.scheduler.rate_hz} Hz, {devs}; "
         f"starts {', '.join(roles) or 'no daemon'})"
     )
+    for role in roles:
+        print(f"  {role} RT: {_rt_summary(rig.rt.for_role(role), role)}")
     return 0
+
+
+def _rt_summary(rt, role: str) -> str:
+    """What the ``role`` daemon's RT setup asks for on this machine (docs/rt.md), on one line."""
+    from teleimpedance.runtime.apps.rt_placement import available_cpus, loop_cpus
+
+    if rt.cpu_affinity == "auto":
+        cpus = loop_cpus(role, available_cpus())
+        where = f"CPU {cpus[0]} (auto, {len(available_cpus())} CPUs here)" if cpus else "not pinned (auto, 1 CPU)"
+    else:
+        where = f"CPUs {rt.cpu_affinity}" if rt.cpu_affinity else "any CPU"
+    loop = f"SCHED_FIFO {rt.sched_fifo_priority}" if rt.sched_fifo_priority else "SCHED_OTHER"
+    zenoh = f"zenoh threads FIFO {rt.zenoh_fifo_priority}" if rt.zenoh_fifo_priority else "zenoh threads untouched"
+    latency = f"CPU latency {rt.cpu_latency_us} µs" if rt.cpu_latency_us >= 0 else "no CPU latency request"
+    return f"loop {loop} on {where}, {zenoh}, mlockall {'on' if rt.mlockall else 'off'}, {latency}"
 
 
 def _defaults(args) -> int:
@@ -93,11 +110,20 @@ def render_markdown() -> str:
         if not (isinstance(sub, type) and issubclass(sub, BaseModel)):
             continue
         out += [f"## `[{name}]`", "", "| key | type | bounds | default | meaning |", "|---|---|---|---|---|"]
+        nested = []
         for key, f in sub.model_fields.items():
+            if isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel):
+                nested.append(f"`[{name}.{key}]`: {f.description or ''}")
+                continue
             ann = _type_label(f.annotation)
             default = toml_value(f.get_default(call_default_factory=True))
             out.append(f"| `{key}` | `{ann}` | {_bounds(f)} | `{default}` | {f.description or ''} |")
         out.append("")
+        if nested:
+            rule = (sub.__doc__ or "").split("Rule:", 1)
+            out += [*(f"- {n}" for n in nested), ""]
+            if len(rule) == 2:
+                out += ["Rule: " + " ".join(rule[1].split()).replace("``", "`"), ""]
     out += [
         "## `[devices.<name>]`",
         "",
@@ -113,9 +139,12 @@ def render_markdown() -> str:
 
 
 def _type_label(annotation) -> str:
+    import types
     import typing
 
     origin = typing.get_origin(annotation)
+    if origin is typing.Union or origin is types.UnionType:
+        return " \\| ".join(_type_label(a) for a in typing.get_args(annotation))
     if origin is typing.Literal:
         return " \\| ".join(f'"{a}"' for a in typing.get_args(annotation))
     if origin is typing.Annotated:
@@ -150,8 +179,17 @@ def _bounds(field) -> str:
         parts.append(f"{low.min_length} values")
     elif low is not None or high is not None:
         parts.append(f"{low.min_length if low else 0}–{high.max_length if high else '…'} values")
-    if typing.get_origin(field.annotation) is list:
-        (item,) = typing.get_args(field.annotation)
+    import types
+
+    members = (
+        typing.get_args(field.annotation)
+        if typing.get_origin(field.annotation) in (typing.Union, types.UnionType)
+        else (field.annotation,)
+    )
+    for member in members:
+        if typing.get_origin(member) is not list:
+            continue
+        (item,) = typing.get_args(member)
         if typing.get_origin(item) is typing.Annotated:
             limits = [x for meta in typing.get_args(item)[1:] for x in _limits(getattr(meta, "metadata", [meta]))]
             if limits:
