@@ -130,6 +130,21 @@ def check_node_counts(label: str, counts: object) -> None:
         check_count(label, n, 1, MAX_HIDDEN_NODES)
 
 
+def check_bind_address(label: str, address: object) -> None:
+    """``address`` is an IPv4 or IPv6 address of this host to listen on, or ``localhost``."""
+    import ipaddress
+
+    if address == "localhost":
+        return
+    try:
+        ipaddress.ip_address(address)  # type: ignore[arg-type]
+    except ValueError:
+        raise UsageError(
+            f"{label} must be an IP address of this host to listen on (127.0.0.1: this host only; 0.0.0.0: every "
+            f"interface), got {address!r}"
+        ) from None
+
+
 def check_output_dir(label: str, path: object) -> None:
     """``path`` names a folder that exists or can be created (not a file)."""
     from pathlib import Path

@@ -52,6 +52,8 @@ PATH_KINDS = {
     "plots": "folder",
     "sim_object": "object",
     "rig_name": "rig name",
+    "bind": "address",
+    "save": "output",
 }
 #: ``demo --out`` is the run folder, not a file.
 FOLDER_OPTIONS = {("demo", "out")}
@@ -110,6 +112,7 @@ def hostile_paths(tmp: Path) -> dict[str, list[str]]:
         "endpoint": ["garbage", "tcp/", "tcp/127.0.0.1:9 x"],
         "object": ["unicorn", ""],
         "rig name": ["a/**", "", "x y", "a\nb"],
+        "address": ["garbage", "", "300.1.1.1"],
     }
 
 

@@ -79,6 +79,10 @@ def _run(args) -> int:
     from teleimpedance.runtime.apps.usage import check_output_dir, check_output_file, check_seconds
 
     check_seconds("--duration", args.duration)
+    from teleimpedance.runtime.apps.viewer.live import check_port
+
+    check_port("--web-port", args.web_port)
+    check_port("--grpc-port", args.grpc_port)
     if args.out is not None:
         check_output_dir("--out", args.out)
     if args.json is not None:

@@ -77,7 +77,7 @@ def _run(args) -> int:
 
         rig = load_rig(args.rig)  # ConfigError is a UsageError: status 2 with the file and key
         connect = [reachable(e) for e in [*rig.follower.listen, *rig.master.listen]]
-        rig_name = rig_name or rig.rig.name
+        rig_name = rig_name if rig_name is not None else rig.rig.name  # an empty --rig-name is refused
     return run_viewer(
         connect,
         rig_name=rig_name,

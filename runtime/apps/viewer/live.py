@@ -21,7 +21,14 @@ import time
 import webbrowser
 
 from teleimpedance.runtime.apps.background import BACKGROUND_NICE, keep_off_loop_cpus, lower_priority
-from teleimpedance.runtime.apps.usage import UsageError, check_seconds
+from teleimpedance.runtime.apps.usage import (
+    UsageError,
+    check_bind_address,
+    check_endpoints,
+    check_input_file,
+    check_output_file,
+    check_seconds,
+)
 from teleimpedance.runtime.apps.viewer.server import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
 from teleimpedance.runtime.transport import keys
 
@@ -36,18 +43,25 @@ def check_port(name: str, port: int) -> None:
         raise UsageError(f"{name} must be a TCP port 1..65535, got {port!r}")
 
 
-def check_viewer_arguments(connect: list[str], rig_name: str | None, web_port: int, grpc_port: int) -> None:
-    if not connect or not all(isinstance(e, str) and e for e in connect):
-        raise UsageError(f"connect needs at least one zenoh endpoint of a daemon, got {connect!r}")
+def check_server_arguments(bind: str, web_port: int, grpc_port: int) -> None:
+    """The web viewer's address and ports (the live viewer's and a recording's)."""
+    check_bind_address("bind", bind)
+    check_port("web_port", web_port)
+    check_port("grpc_port", grpc_port)
+    if web_port == grpc_port:
+        raise UsageError(f"web_port and grpc_port must differ, both are {web_port}")
+
+
+def check_viewer_arguments(
+    connect: list[str], rig_name: str | None, web_port: int, grpc_port: int, bind: str = "127.0.0.1"
+) -> None:
+    check_endpoints("connect", connect)
     if rig_name is not None:
         try:
             keys.check_name("rig name", rig_name)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-    check_port("web_port", web_port)
-    check_port("grpc_port", grpc_port)
-    if web_port == grpc_port:
-        raise UsageError(f"web_port and grpc_port must differ, both are {web_port}")
+    check_server_arguments(bind, web_port, grpc_port)
 
 
 def run_viewer(
@@ -69,7 +83,11 @@ def run_viewer(
     """Show the rig reached through ``connect`` live until SIGINT, SIGTERM or ``duration_s``; the exit status.
 
     What ``teleimpedance view`` and ``teleimpedance demo --view`` (through the child launcher) both call."""
-    check_viewer_arguments(connect, rig_name, web_port, grpc_port)
+    check_viewer_arguments(connect, rig_name, web_port, grpc_port, bind)
+    if save is not None:
+        check_output_file("--save", save)
+    if zenoh_config:
+        check_input_file("--zenoh-config", zenoh_config)
     check_seconds("duration", duration_s, optional=True)
     check_seconds("window", window_s)
     from teleimpedance.runtime.apps.viewer.server import WebViewerServer, rerun_binary

@@ -22,6 +22,8 @@ from pathlib import Path
 from teleimpedance.runtime.apps.usage import UsageError
 from teleimpedance.runtime.transport import wire
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file (a recording cut short keeps them)
+
 FLUSH_EVERY = 2000  # messages between two batches sent to Rerun
 WIRE_ENCODING = "teleimpedance-wire"  # recorder.WIRE_MESSAGE_ENCODING
 
@@ -97,8 +99,18 @@ def view_recording(
     import time
     import webbrowser
 
+    from teleimpedance.runtime.apps.usage import check_output_file, check_seconds
+    from teleimpedance.runtime.apps.viewer.live import check_server_arguments
+
+    check_server_arguments(bind, web_port, grpc_port)
+    check_seconds("duration", duration_s, optional=True)
+    if save is not None:
+        check_output_file("--save", save)
     if not Path(path).is_file():
         raise UsageError(f"no recording at {path}: pass an MCAP file written by `teleimpedance record` or the demo")
+    with open(path, "rb") as f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise UsageError(f"{path} is not an MCAP file: pass a recording of `teleimpedance record` or the demo")
     if not serve and not save:
         raise UsageError("nothing to do: serve the recording (the default) or --save it to an .rrd file")
     from teleimpedance.runtime.apps.viewer.server import rerun_binary

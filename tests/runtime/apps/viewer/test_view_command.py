@@ -33,6 +33,10 @@ def test_view_has_help_with_examples(capsys):
         (["view", "--duration", "-1"], "duration"),
         (["view", "missing.mcap"], "no recording at missing.mcap"),
         (["view", "--rig", "nonexistent.toml"], "nonexistent.toml"),
+        # before: "port 9090 on garbage (--web-port) is already in use", whatever the port's state
+        (["view", "--connect", "tcp/127.0.0.1:1", "--bind", "garbage"], "bind must be an IP address"),
+        (["view", "missing.mcap", "--bind", "300.1.1.1"], "bind must be an IP address"),
+        (["view", "missing.mcap", "--web-port", "0"], "web_port must be a TCP port"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(argv, says, capsys):
