@@ -1,11 +1,13 @@
 """Encode and decode of every wire message: the declared codec beside the previous one, in one run.
 
-    .venv/bin/python benchmarks/bench_wire.py [--baseline 84ea7e2] [--hot 20000] [--cold 300] [--json FILE]
+    .venv/bin/python benchmarks/bench_wire.py [--baseline 215b728] [--hot 20000] [--cold 300] [--json FILE]
 
 The previous codec is ``runtime/transport/wire.py`` at ``--baseline`` (read with ``git show`` and loaded as a
 module of its own: it imports only numpy and the standard library). Both encode the same messages, built as
 the daemons build them (numpy arrays from the HAL and the pipeline, enums, ints), and their payloads are
-checked equal byte for byte before anything is timed. ``encode`` is ``wire.encode(msg, ...)``; ``decode`` is
+checked equal byte for byte before anything is timed. ``encode`` is ``wire.encode(msg, ...)``; ``into`` is the
+new codec's ``wire.encode_into(buffer, msg, ...)`` (``pack_into`` one reused buffer) against the old ``encode``;
+``decode`` is
 ``Decoder.decode(payload)`` (header checks, value checks, the message object).
 
 - ``hot``: calls back to back, the two codecs alternating call by call;
@@ -35,16 +37,28 @@ ROOT = Path(__file__).resolve().parents[1]
 MARGIN = 1.05
 
 
-def load_baseline(rev: str):
-    """``runtime/transport/wire.py`` at ``rev`` as the module ``wire_baseline``."""
-    src = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:runtime/transport/wire.py"], check=True, capture_output=True, text=True
+def _git_show(rev: str, path: str) -> str:
+    return subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True, capture_output=True, text=True
     ).stdout
-    spec = importlib.util.spec_from_loader("wire_baseline", loader=None)
+
+
+def _module(name: str, src: str, where: str):
+    spec = importlib.util.spec_from_loader(name, loader=None)
     mod = importlib.util.module_from_spec(spec)
-    sys.modules["wire_baseline"] = mod  # dataclasses look their module up while the classes are made
-    exec(compile(src, f"{rev}:runtime/transport/wire.py", "exec"), mod.__dict__)
+    sys.modules[name] = mod  # dataclasses look their module up while the classes are made
+    exec(compile(src, where, "exec"), mod.__dict__)
     return mod
+
+
+def load_baseline(rev: str):
+    """``runtime/transport/wire.py`` at ``rev`` as the module ``wire_baseline`` (with its ``wire_layout`` of the
+    same revision, when it has one, as ``wire_layout_baseline``)."""
+    src = _git_show(rev, "runtime/transport/wire.py")
+    if "from .wire_layout import" in src:
+        _module("wire_layout_baseline", _git_show(rev, "runtime/transport/wire_layout.py"), f"{rev}:wire_layout.py")
+        src = src.replace("from .wire_layout import", "from wire_layout_baseline import")
+    return _module("wire_baseline", src, f"{rev}:runtime/transport/wire.py")
 
 
 def messages(w) -> dict:
@@ -168,7 +182,7 @@ def timed(fns: dict, rounds: int, sleep_s: float) -> dict[str, list[float]]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--baseline", default="84ea7e2", help="git revision of the previous wire.py")
+    ap.add_argument("--baseline", default="215b728", help="git revision of the previous wire.py")
     ap.add_argument("--hot", type=int, default=20000, help="timed calls per codec, message and operation")
     ap.add_argument("--cold", type=int, default=300, help="timed calls after a 1 ms sleep, per codec, message, op")
     ap.add_argument("--json", default=None)
@@ -183,6 +197,13 @@ def main() -> int:
         for label, w in (("old", old), ("new", new)):
             enc, dec, payloads[label] = calls(w, messages(w)[name])
             fns[(label, "encode")], fns[(label, "decode")] = enc, dec
+        msg, buf = messages(new)[name], bytearray(len(payloads["new"]))
+        new.encode_into(buf, msg, source=0x01020304, seq=7, send_ns=1_000_000_000)
+        if bytes(buf) != payloads["new"]:
+            print(f"{name}: encode_into gives other bytes than encode", file=sys.stderr)
+            return 2
+        fns[("new", "into")] = lambda m=msg, b=buf: new.encode_into(b, m, source=1, seq=7, send_ns=1_000_000_000)
+        fns[("old", "into")] = fns[("old", "encode")]
         if payloads["old"] != payloads["new"]:
             print(f"{name}: the two codecs give different bytes", file=sys.stderr)
             return 2
@@ -193,7 +214,7 @@ def main() -> int:
         cold = timed(fns, args.cold, 0.001)
         row = {"message": name, "bytes": len(payloads["new"])}
         for mode, got in (("hot", hot), ("cold", cold)):
-            for op in ("encode", "decode"):
+            for op in ("encode", "decode", "into"):
                 o, n = statistics.median(got[("old", op)]), statistics.median(got[("new", op)])
                 row[f"{mode}_{op}"] = {"old_us": o, "new_us": n, "ratio": n / o}
             pair_old = row[f"{mode}_encode"]["old_us"] + row[f"{mode}_decode"]["old_us"]
@@ -212,9 +233,9 @@ def main() -> int:
     print(f"{'message':14s} {'op':6s}     {columns}  |       {columns}")
     slower = []
     for row in rows:
-        for op in ("encode", "decode", "pair"):
+        for op in ("encode", "into", "decode", "pair"):
             print(f"{row['message']:14s} {op:6s} hot {cell(row[f'hot_{op}'])}  |  cold {cell(row[f'cold_{op}'])}")
-            if op != "pair":
+            if op in ("encode", "decode"):
                 slower += [f"{row['message']} {op} {m}" for m in ("hot", "cold") if row[f"{m}_{op}"]["ratio"] > MARGIN]
     verdict = "PASS: no message more than 5 % slower" if not slower else "FAIL: slower: " + ", ".join(slower)
     print(verdict)

@@ -8,7 +8,8 @@ teleimpedance.runtime.transport.wire_doc``) all come from it. Another test comma
 encoder written from the document alone.
 
 What must hold:
-- :func:`encode` writes exactly :attr:`Layout.size` bytes, packed once from the message's plain values.
+- :func:`encode` writes exactly :attr:`Layout.size` bytes, packed once from the message's plain values;
+  :func:`encode_into` packs the same bytes into a preallocated buffer (``Struct.pack_into``).
 - :meth:`Decoder.decode` never raises on any input: a payload of the wrong size, magic, version or type, or one
   with a value a receiver must not act on (a value that breaks its field's rule: a NaN or infinity in a
   :data:`~.wire_layout.FINITE` field, also one whose valid bit is clear; an enum value that does not exist),
@@ -570,6 +571,12 @@ def layout(msg_type: int) -> Layout:
 def encode(msg: Message, *, source: int, seq: int, send_ns: int) -> bytes:
     """The payload of ``msg`` with a header (``source``, ``seq``, ``send_ns``)."""
     return msg.layout.encode(msg, source, seq, send_ns)
+
+
+def encode_into(buf: bytearray, msg: Message, *, source: int, seq: int, send_ns: int) -> None:
+    """The same bytes as :func:`encode`, packed into ``buf`` (at least ``msg.layout.size`` bytes; the payload is
+    its first ``size`` bytes): the per-tick path, no new object per message."""
+    msg.layout.encode_into(buf, msg, source, seq, send_ns)
 
 
 # --------------------------------------------------------------------------------------------- decode

@@ -19,6 +19,8 @@ each layout is generated Python, compiled once at import (:class:`Layout`): as f
 What must hold:
 - Encoding writes exactly :attr:`Layout.size` bytes with one precompiled :class:`struct.Struct`, from the
   message's values as they are (ints, floats; a numpy array is read once with ``tolist``): no numpy arithmetic.
+  ``encode`` returns new bytes; ``encode_into`` packs the same bytes into a caller's preallocated buffer
+  (``pack_into``). A float vector (not a matrix) given as a tuple of the right length is packed as it is.
   A vector of the wrong length is a :class:`ValueError` naming the field, never a shifted payload.
 - Decoding a payload of exactly :attr:`Layout.size` bytes never raises. Decoded float vectors are tuples of
   Python floats (a matrix is a tuple of row tuples), integer vectors tuples of ints: immutable, cheap, and
@@ -230,12 +232,15 @@ class Layout:
 
     - ``encode(msg, *args)``: the payload; ``args`` are the header fields that are neither ``const`` nor the
       ``type`` (for this protocol ``source, seq, send_ns``);
+    - ``encode_into(buf, msg, *args)``: the same bytes written into ``buf`` (a preallocated bytearray of at
+      least :attr:`size` bytes, e.g. :meth:`buffer`) with ``Struct.pack_into``: no new object per message;
     - ``message(v)``: the message of an unpacked payload ``v`` (header included), not checked;
     - ``problem(v)``: why a receiver must not act on ``v``, or ``None`` (``problem`` itself is ``None`` when the
       layout has no rule to check).
     """
 
     encode: Callable[..., bytes]
+    encode_into: Callable[..., None]
     message: Callable[[tuple[Any, ...]], Any]
     problem: Callable[[tuple[Any, ...]], str | None] | None
 
@@ -276,6 +281,10 @@ class Layout:
         self._valid_at = self._index[valid[0].name] if valid else -1
         self.source = self._compile()
 
+    def buffer(self) -> bytearray:
+        """A zeroed buffer of exactly :attr:`size` bytes for :attr:`encode_into`."""
+        return bytearray(self.size)
+
     def index(self, name: str) -> int:
         """Where field ``name``'s first value is in the tuple :attr:`struct` unpacks (header included)."""
         return self._index[name]
@@ -284,6 +293,7 @@ class Layout:
     def _compile(self) -> str:
         ns: dict[str, Any] = {
             "pack": self.struct.pack,
+            "pack_into": self.struct.pack_into,
             "new": object.__new__,
             "cls": self.cls,
             "isfinite": math.isfinite,
@@ -294,8 +304,15 @@ class Layout:
             repr(f.const) if f.const is not None else str(self.msg_type) if f.role == "type" else f.name
             for f in self.header
         ]
-        args = ", ".join(head + [self._encode_arg(f, ns) for f in self.fields])
-        lines = [f"def encode({', '.join(['m', *params])}):", f"    return pack({args})", ""]
+        prelude: list[str] = []
+        args = ", ".join(head + [self._encode_arg(f, ns, prelude) for f in self.fields])
+        lines = [f"def encode({', '.join(['m', *params])}):", *prelude, f"    return pack({args})", ""]
+        lines += [
+            f"def encode_into({', '.join(['buf', 'm', *params])}):",
+            *prelude,
+            f"    pack_into(buf, 0, {args})",
+            "",
+        ]
         lines += ["def message(v):", "    m = new(cls)"]
         lines += [f"    m.{f.name} = {self._decode_expr(f, ns)}" for f in self.data_fields]
         lines += ["    return m", ""]
@@ -303,12 +320,16 @@ class Layout:
         lines += ["def problem(v):", *checks, "    return None", ""]
         source = "\n".join(lines)
         exec(compile(source, f"<wire layout {self.name}>", "exec"), ns)
-        self.encode, self.message = ns["encode"], ns["message"]
+        self.encode, self.encode_into, self.message = ns["encode"], ns["encode_into"], ns["message"]
         self.problem = ns["problem"] if checks else None
         return source
 
-    def _encode_arg(self, f: Field, ns: dict[str, Any]) -> str:
-        """The argument(s) of ``pack`` for field ``f`` of message ``m``."""
+    def _encode_arg(self, f: Field, ns: dict[str, Any], prelude: list[str]) -> str:
+        """The argument(s) of ``pack`` for field ``f`` of message ``m``; a vector's reading goes in ``prelude``.
+
+        A float vector that is already a tuple of the right length (what decoding and the per-tick code give)
+        is packed as it is; anything else (an array, a list, rows, ``None``, a wrong length) goes through its
+        helper, which converts it once or raises the field's :class:`ValueError`."""
         if f.role == "reserved":
             return repr(b"\0" * int(f.code[:-1])) if f.code.endswith("s") else ", ".join(["0"] * f.count)
         if f.role == "valid":
@@ -319,9 +340,14 @@ class Layout:
             helper = f"_{f.name}"
             if f.is_float:
                 ns[helper] = _float_vector(f.count, f.shape is not None, _absent(f), f"{self.name}.{f.name}")
-            else:
-                mask = (1 << (8 * struct.calcsize(f.code))) - 1 if f.wraps else -1
-                ns[helper] = _int_vector(f.count, mask, f"{self.name}.{f.name}")
+                if f.shape is not None:  # a matrix is given as rows (decoded: a tuple of row tuples)
+                    return f"*{helper}({attr})"
+                prelude.append(f"    {helper}_ = {attr}")
+                prelude.append(f"    if {helper}_.__class__ is not tuple or len({helper}_) != {f.count}:")
+                prelude.append(f"        {helper}_ = {helper}({helper}_)")
+                return f"*{helper}_"
+            mask = (1 << (8 * struct.calcsize(f.code))) - 1 if f.wraps else -1
+            ns[helper] = _int_vector(f.count, mask, f"{self.name}.{f.name}")
             return f"*{helper}({attr})"
         if f.boolean:
             return f"(1 if {attr} else 0)"

@@ -73,6 +73,9 @@ def hand_target(msg: wire.HandCommandMsg) -> HandTarget:
     )
 
 
+_ZEROS6 = (0.0,) * 6
+
+
 def feedback_message(fb: HandFeedback) -> wire.FeedbackMsg:
     return wire.FeedbackMsg(
         force_feedback=fb.force_feedback,
@@ -230,7 +233,7 @@ class FollowerDaemon(Daemon):
         st, r, sent = task.state.value, task.result.value, task.sent.value
         control_mode = CONTROL_MODES[task.pipeline.mode]
         if st is None:
-            positions, velocities, forces = self.hand.limits.lower, np.zeros(6), np.zeros(6)
+            positions, velocities, forces = self.hand.limits.lower, _ZEROS6, _ZEROS6
             stamp, flags = 0, 0
         else:
             positions, velocities, forces, stamp, flags = st.positions, st.velocities, st.forces, st.stamp_ns, st.flags
@@ -241,7 +244,7 @@ class FollowerDaemon(Daemon):
                 if c:
                     contact |= 1 << i
             if r.identified:
-                f_ref, k_ref = np.full(6, r.F_r), np.full(6, r.K_r)
+                f_ref, k_ref = (float(r.F_r),) * 6, (float(r.K_r),) * 6  # tuples: packed as they are
             if control_mode != wire.ControlMode.POSITION:
                 k_s = r.k_s
         torques = sent.torques if sent is not None and sent.torques is not None else None
