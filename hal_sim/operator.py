@@ -34,6 +34,13 @@ def min_jerk(s: np.ndarray | float) -> np.ndarray:
     return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 
 
+def min_jerk_scalar(s: float) -> float:
+    """:func:`min_jerk` of one float in plain float arithmetic: the same operations in the same order, so the
+    same bits (NaN stays NaN, as through ``np.clip``), at a fraction of the cost of numpy on one value."""
+    s = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+
+
 def _default_flexion() -> np.ndarray:
     return (
         np.array(
@@ -92,29 +99,35 @@ class ScriptedOperator:
             flexion_rad=flex * amp,
             thumb_abduction_rad=abd,
         )
+        # the per-read curves run on these plain floats (numpy on 5 values costs more than it computes)
+        self._onset: tuple[float, ...] = tuple(self.parameters.onset_s.tolist())
+        self._close = float(close)
+        self._flex: tuple[tuple[float, float], ...] = tuple((a, b) for a, b in self.parameters.flexion_rad.tolist())
+        self._abduction = float(abd)
 
-    def _opened(self, t: float):
+    def _opened(self, t: float) -> float:
         """Factor (1 → 0) of the release that starts at ``release_s``."""
         release = self.profile.release_s
         if release is None or t <= release:
             return 1.0
-        return 1.0 - min_jerk((t - release) / self.parameters.close_s)
+        return 1.0 - min_jerk_scalar((t - release) / self._close)
 
     def _opposition(self, t: float) -> float:
         """Fraction of the thumb's opposition done at ``t`` (it ends at the thumb's onset)."""
         lead = self.profile.thumb_lead_s
-        start = self.parameters.onset_s[0] - lead
-        return float(min_jerk((t - start) / lead)) if lead > 0 else float(t >= start)
+        start = self._onset[0] - lead
+        return min_jerk_scalar((t - start) / lead) if lead > 0 else float(t >= start)
 
     def flexion(self, t: float) -> np.ndarray:
-        """(5, 2) joint flexion in rad at ``t`` s after the trial start."""
-        q = self.parameters
-        frac = np.repeat(min_jerk((t - q.onset_s) / q.close_s)[:, None], 2, axis=1)
-        frac[0, 0] = self._opposition(t)
-        return q.flexion_rad * frac * self._opened(t)
+        """(5, 2) joint flexion in rad at ``t`` s after the trial start (plain floats, one array at the end)."""
+        close, opened = self._close, self._opened(t)
+        rows = []
+        for i, (proximal, distal) in enumerate(self._flex):
+            frac = min_jerk_scalar((t - self._onset[i]) / close)
+            first = self._opposition(t) if i == 0 else frac
+            rows.append((proximal * first * opened, distal * frac * opened))
+        return np.array(rows)
 
     def abduction(self, t: float) -> np.ndarray:
         """(5,) abduction in rad; only the thumb's moves, with its opposition."""
-        out = np.zeros(5)
-        out[0] = self.parameters.thumb_abduction_rad * self._opposition(t) * float(self._opened(t))
-        return out
+        return np.array((self._abduction * self._opposition(t) * self._opened(t), 0.0, 0.0, 0.0, 0.0))
