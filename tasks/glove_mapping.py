@@ -11,7 +11,8 @@ What must hold:
   linearly from the glove range [``glove_open_rad``, ``glove_closed_rad``] onto [``lower``, ``upper``] of the hand:
   ``q = lower + (upper − lower) · clip((a − open) / (closed − open), 0, 1)``. The result is always within the
   limits passed at construction.
-- ``update`` returns an internal buffer (overwritten by the next call); its arrays are preallocated.
+- ``update`` returns an internal buffer (overwritten by the next call); its arrays are preallocated. Its
+  arithmetic is plain floats on the 10 values, in the order numpy used (the same bits for 0/1 weights).
 
 Default routing: little ← pinky (both joints), ring ← ring, middle ← middle, index ← index (both joints),
 thumb bend ← thumb distal joint, thumb rotation ← thumb proximal joint. The default glove ranges are typical
@@ -21,6 +22,7 @@ operator flexions (a finger's two joints sum to about 2.8 rad in a fist); calibr
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from math import isfinite
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -75,10 +77,8 @@ class GloveMapper:
         if self.lower.shape != (6,) or self.upper.shape != (6,) or not (self.lower < self.upper).all():
             raise ValueError("lower and upper must be (6,) arrays with lower < upper")
         p = self.params
-        self._ring = np.zeros((p.window, 10))
         self._count = 0
         self._slot = 0
-        self._last = np.zeros(10)
         self._mean = np.zeros(10)
         self._weights = np.asarray(p.weights, dtype=float).copy()
         self._open = np.asarray(p.glove_open_rad, dtype=float)
@@ -87,31 +87,56 @@ class GloveMapper:
         self._a = np.zeros(6)
         self.target = self.lower.copy()
         self.rejected = 0
+        # the per-sample arithmetic's plain-float copies (see update)
+        self._rows: list[list[float]] = [[0.0] * 10 for _ in range(p.window)]
+        self._last_list: list[float] = [0.0] * 10
+        self._per_dof = tuple(
+            zip(
+                self._weights.tolist(),
+                self._open.tolist(),
+                self._inv_span.tolist(),
+                self.lower.tolist(),
+                self._range.tolist(),
+                self.upper.tolist(),
+                strict=True,
+            )
+        )
 
     def update(self, flexion: np.ndarray) -> np.ndarray:
-        """One glove sample (5, 2) in rad → the 6 hand joint targets in rad (Inspire order)."""
-        flat = np.asarray(flexion, dtype=float).reshape(10)
-        if np.isfinite(flat).all():
-            self._last[:] = flat
+        """One glove sample (5, 2) in rad → the 6 hand joint targets in rad (Inspire order).
+
+        Plain float arithmetic on the 10 values (numpy on them costs more than it computes), in numpy's order:
+        the window summed row after row in slot order, times 1/count; each target the weighted sum over the
+        glove joints in column order, then the scale transform and the clips elementwise."""
+        flat = np.asarray(flexion, dtype=float).reshape(10).tolist()
+        if all(map(isfinite, flat)):
+            self._last_list = flat
         else:
             self.rejected += 1
             if self._count == 0:
                 return self.target
-        ring = self._ring
-        ring[self._slot] = self._last
-        self._slot = (self._slot + 1) % ring.shape[0]
-        if self._count < ring.shape[0]:
+        window = len(self._rows)
+        self._rows[self._slot] = self._last_list
+        self._slot = (self._slot + 1) % window
+        if self._count < window:
             self._count += 1
-        np.sum(ring[: self._count] if self._count < ring.shape[0] else ring, axis=0, out=self._mean)
-        self._mean *= 1.0 / self._count
-        a = self._a
-        np.dot(self._weights, self._mean, out=a)
-        a -= self._open
-        a *= self._inv_span
-        np.clip(a, 0.0, 1.0, out=a)
-        np.multiply(a, self._range, out=self.target)
-        self.target += self.lower
-        np.clip(self.target, self.lower, self.upper, out=self.target)
+        rows = self._rows[: self._count]
+        total = list(rows[0])
+        for row in rows[1:]:
+            total = [x + y for x, y in zip(total, row, strict=True)]
+        scale = 1.0 / self._count
+        mean = [x * scale for x in total]
+        self._mean[:] = mean
+        target = []
+        for w, o, inv, lo, rng, hi in self._per_dof:
+            a = 0.0
+            for wk, mk in zip(w, mean, strict=True):
+                a += wk * mk
+            a = (a - o) * inv
+            a = 0.0 if a < 0.0 else 1.0 if a > 1.0 else a
+            q = a * rng + lo
+            target.append(lo if q < lo else hi if q > hi else q)
+        self.target[:] = target
         return self.target
 
     @property
