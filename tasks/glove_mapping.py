@@ -92,7 +92,9 @@ class GloveMapper:
         self._last_list: list[float] = [0.0] * 10
         self._per_dof = tuple(
             zip(
-                self._weights.tolist(),
+                # each DOF's nonzero weights (glove joint, weight) in column order: a zero weight adds an exact
+                # zero (the sum, its sign after the clips, is the same without it)
+                [tuple((k, w) for k, w in enumerate(row) if w != 0.0) for row in self._weights.tolist()],
                 self._open.tolist(),
                 self._inv_span.tolist(),
                 self.lower.tolist(),
@@ -130,8 +132,8 @@ class GloveMapper:
         target = []
         for w, o, inv, lo, rng, hi in self._per_dof:
             a = 0.0
-            for wk, mk in zip(w, mean, strict=True):
-                a += wk * mk
+            for k, wk in w:
+                a += wk * mean[k]
             a = (a - o) * inv
             a = 0.0 if a < 0.0 else 1.0 if a > 1.0 else a
             q = a * rng + lo
