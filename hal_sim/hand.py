@@ -20,7 +20,7 @@ What must hold (on top of the contract in ``runtime/hal/hand.py``):
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
@@ -28,6 +28,16 @@ from pydantic import Field, field_validator, model_validator
 from teleimpedance.hal_sim.objects import check_object_name
 from teleimpedance.hal_sim.world import SimWorld
 from teleimpedance.hal_sim.world.object_sequence import ObjectSequence
+from teleimpedance.hal_sim.world.physics_process import (
+    HOLD,
+    MOTORS_OFF,
+    POSITION,
+    STATUS_NAMES,
+    TORQUE,
+    PhysicsGone,
+    PhysicsProcess,
+)
+from teleimpedance.runtime.clock import RealClock
 from teleimpedance.runtime.hal import (
     DeviceFault,
     DexterousHand,
@@ -37,6 +47,7 @@ from teleimpedance.runtime.hal import (
     JointLimits,
     SafeModeSetting,
     StrictSetting,
+    flags,
 )
 from teleimpedance.runtime.hal.settings import accept_settings
 
@@ -211,6 +222,14 @@ class SimHand(DexterousHand):
         )
         force_noise_n: float = Field(0.0, ge=0, description="std of Gaussian noise added to each force reading, N")
         seed: int = Field(0, description="seed of the force noise")
+        world: Literal["inline", "process"] = Field(
+            "inline",
+            description="inline: the world steps in the loop's process on each read and write; process: in its "
+            "own process on its own clock, the loop reads its newest state without waiting (needs realtime)",
+        )
+        world_stall_s: float = Field(
+            0.5, gt=0, le=10, description="world = process: no new state for this long is a device error, s"
+        )
         safe_mode: SafeModeSetting = "open"
         strict: StrictSetting = False
 
@@ -229,6 +248,14 @@ class SimHand(DexterousHand):
             return v
 
         @model_validator(mode="after")
+        def _process_world_is_realtime(self):
+            if self.world == "process" and not self.realtime:
+                raise ValueError(
+                    'world = "process" steps on its own clock: set realtime = true (lockstep needs world = "inline")'
+                )
+            return self
+
+        @model_validator(mode="after")
         def _one_first_object(self):
             if self.objects and self.object is not None and self.object != self.objects[0]:
                 raise ValueError(f"object {self.object!r} conflicts with objects[0] {self.objects[0]!r}; give one")
@@ -239,6 +266,12 @@ class SimHand(DexterousHand):
         anything with ``now_ns()``, for stamps (and real-time pacing)."""
         self.settings = s = accept_settings(self.Settings, settings, "SimHand")
         obj = s.objects[0] if s.objects else s.object
+        self.physics: PhysicsProcess | None = None
+        if s.world == "process":
+            if world is not None:
+                raise ValueError('world = "process" runs its own world: a shared world needs world = "inline"')
+            self._init_process(s, obj, clock)
+            return
         if world is None:
             world = SimWorld(obj, timestep=s.timestep, realtime=s.realtime, clock=clock)
         elif obj is not None and obj != world.object:
@@ -268,8 +301,38 @@ class SimHand(DexterousHand):
         if self.object_sequence is not None:
             world.add_controller(self.object_sequence)
 
+    def _init_process(self, s: Settings, obj: str | None, clock) -> None:
+        """``world = "process"``: the limits from a model built here (never stepped), the physics elsewhere."""
+        meta = SimWorld(obj, timestep=s.timestep)
+        lower, upper = meta.hand_limits
+        model_torque = meta.model.actuator_forcerange[meta.hand_actuators, 1].copy()
+        torque = model_torque if s.max_torque is None else np.minimum(model_torque, np.asarray(s.max_torque, float))
+        super().__init__(
+            limits=JointLimits(lower.copy(), upper.copy()),
+            max_force=MAX_FORCE_N,
+            max_torque=torque,
+            max_speed=(upper - lower) / FULL_STROKE_S,
+            force_range=s.force_range,
+            safe_mode=s.safe_mode,
+            strict=s.strict,
+        )
+        self.world = None  # no world in this process (a viewer finds none)
+        self._clock = clock if clock is not None else RealClock()
+        self._noise = float(s.force_noise_n)
+        self._rng = np.random.default_rng(s.seed)
+        self._divergences = 0
+        self.firmware = None
+        self.object_sequence = None
+        self._stale_ns = 5 * meta.dt_ns
+        self._no_torques = [0.0] * 6
+        self.physics_target: tuple[float, ...] | None = None  # the physics side's firmware target (newest state)
+        child = {"object": s.object, "objects": s.objects, "timestep": s.timestep, "max_torque": s.max_torque}
+        self.physics = PhysicsProcess(child, stall_s=s.world_stall_s)
+
     def report(self) -> dict:
         """What a daemon adds to its summary: the grasp episodes of an object sequence (empty without one)."""
+        if self.physics is not None:
+            return self.physics.report()
         return {"object_sequence": self.object_sequence.report()} if self.object_sequence is not None else {}
 
     # --------------------------------------------------------------- physics
@@ -281,6 +344,16 @@ class SimHand(DexterousHand):
 
     # ------------------------------------------------------------- lifecycle
     def _on_configure(self) -> None:
+        if self.physics is not None:
+            if self.physics.alive:
+                self.physics.command(HOLD, self._no_torques * 4)
+            else:
+                self._divergences = 0
+                try:
+                    self.physics.start()
+                except PhysicsGone as exc:
+                    raise DeviceFault(f"sim hand: {exc}") from None
+            return
         self._divergences = self.world.divergences
         if self.firmware is None:
             self.firmware = Firmware(self)
@@ -289,12 +362,56 @@ class SimHand(DexterousHand):
         self.world.add_controller(self.firmware)
 
     def _on_finalize(self) -> None:
+        if self.physics is not None:
+            if self.physics.alive:
+                self.physics.command(MOTORS_OFF, self._no_torques * 4)
+            self.physics.stop()
+            return
         if self.firmware is not None:
             self.world.remove_controller(self.firmware)
             self.firmware.command(HandCommand(self.limits.lower, torques=np.zeros(6)))  # motors off
 
     # ----------------------------------------------------------------- I/O
+    def _read_process(self) -> HandState:
+        physics = self.physics
+        assert physics is not None
+        try:
+            v = physics.state()
+        except PhysicsGone as exc:
+            self.count_fault("physics_gone", f"sim hand: {exc}")
+            raise DeviceFault(f"sim hand: {exc}") from None
+        if v[1] != self._divergences:
+            self._divergences = v[1]
+            raise DeviceFault(
+                "sim hand: the physics diverged and MuJoCo reset the state; lower the torque-mode gains "
+                "or the timestep, then configure() again"
+            )
+        forces = np.array(v[16:22])
+        if self._noise:
+            forces[:5] += self._rng.normal(0.0, self._noise, 5)
+        self.physics_target = v[22:28]
+        status = tuple(STATUS_NAMES[c] for c in v[28:34])
+        stale = flags.STALE if physics.age_ns > self._stale_ns else 0
+        return HandState(np.array(v[4:10]), np.array(v[10:16]), forces, self._clock.now_ns(), stale, status)
+
+    def _send_process(self, cmd: HandCommand) -> None:
+        physics = self.physics
+        assert physics is not None
+        if not physics.alive:
+            return  # the next read reports it (a device error); a safe action must not raise here
+        if cmd.torques is not None:
+            physics.command(TORQUE, [0.0] * 18 + [float(t) for t in cmd.torques])
+            return
+        speeds = self.max_speed if cmd.speeds is None else cmd.speeds
+        forces = self.max_force if cmd.max_forces is None else cmd.max_forces
+        values = [float(x) for x in cmd.positions]
+        values += [float(x) for x in speeds]
+        values += [float(x) for x in forces]
+        physics.command(POSITION, values + self._no_torques)
+
     def _read_raw(self) -> HandState:
+        if self.physics is not None:
+            return self._read_process()
         world = self.world
         world.sync()
         if world.divergences != self._divergences:
@@ -311,6 +428,9 @@ class SimHand(DexterousHand):
         return HandState(q, world.hand_velocities(), forces, self._clock.now_ns(), 0, status)
 
     def _send(self, cmd: HandCommand) -> None:
+        if self.physics is not None:
+            self._send_process(cmd)
+            return
         self.world.sync()
         if self.firmware is None:  # safe action before configure(): nothing is driving the motors yet
             return

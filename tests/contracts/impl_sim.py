@@ -1,5 +1,8 @@
-"""The MuJoCo sim devices go through the contract suites: SimHand in lockstep and in real-time mode (paced by
-a virtual "wall" clock so the suite stays deterministic), SimGlove on a virtual clock."""
+"""The MuJoCo sim devices go through the contract suites: SimHand in lockstep, in real-time mode (paced by
+a virtual "wall" clock so the suite stays deterministic) and with its world in its own process (real time),
+SimGlove on a virtual clock."""
+
+import time
 
 import numpy as np
 
@@ -26,6 +29,22 @@ def _realtime_hand() -> Subject:
     return Subject(hand, advance=lambda s: wall.advance(int(s * 1e9)), received=_target(hand))
 
 
+def _process_hand() -> Subject:
+    """The world in its own process on the real clock: device time is real time."""
+    hand = SimHand(SimHand.Settings(object="hard_bottle", realtime=True, world="process"))
+
+    def received():
+        target = hand.physics_target
+        return None if target is None else np.array(target, dtype=float)
+
+    def advance(seconds: float) -> None:
+        time.sleep(seconds)
+        if hand.state in ("inactive", "active"):
+            hand.read()  # the newest state (and the physics target with it)
+
+    return Subject(hand, advance=advance, received=received, cleanup=hand.finalize)
+
+
 def _glove(motors: str):
     def factory() -> Subject:
         clock = VirtualClock()
@@ -35,7 +54,7 @@ def _glove(motors: str):
     return factory
 
 
-HAND = [("sim", _lockstep_hand), ("sim-realtime", _realtime_hand)]
+HAND = [("sim", _lockstep_hand), ("sim-realtime", _realtime_hand), ("sim-process", _process_hand)]
 GLOVE = [("sim", _glove("all")), ("sim-nova2", _glove("nova2"))]
 
 
