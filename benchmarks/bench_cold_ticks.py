@@ -11,7 +11,9 @@ checked equal (bit for bit) before anything is timed:
 - ``mapper``: ``GloveMapper.update`` on a new glove sample (the master's glove task);
 - ``state``: the follower's hand-state message built as ``state_message`` builds it (old: ``np.full`` for the
   identified F_r/K_r; new: tuples) and encoded (``wire.encode``) (200 Hz);
-- ``feedback``: the follower's feedback message from a ``HandFeedback`` (tuples) built and encoded (100 Hz).
+- ``feedback``: the follower's feedback message from a ``HandFeedback`` (tuples) built and encoded (100 Hz);
+- ``hand``: the follower's hand I/O per tick, ``read()`` + ``write()`` of a sim hand (1 kHz): old = the MuJoCo
+  world inline (stepped to the clock inside the calls), new = ``physics = "process"`` (not compared: two worlds).
 
 ``hot``: calls back to back; ``cold``: each timed call after ``time.sleep(0.001)`` (one period of the 1 kHz loop:
 what the loop sees on this VM). Old and new alternate call by call. Medians in µs, ratio new/old, and the
@@ -53,7 +55,7 @@ def load_module(rev: str, path: str):
     return mod
 
 
-def cases(rev: str) -> dict[str, dict[str, object]]:
+def cases(rev: str, with_hand: bool = True) -> dict[str, dict[str, object]]:
     """``{case: {"old": fn, "new": fn}}``: zero-argument callables returning comparable bytes."""
     from teleimpedance.hal_sim import operator as new_operator
     from teleimpedance.runtime.transport import wire as new_wire
@@ -134,7 +136,35 @@ def cases(rev: str) -> dict[str, dict[str, object]]:
         return call
 
     out["feedback"] = {"old": feedback_call(old_wire), "new": feedback_call(new_wire)}
+    if with_hand:
+        out["hand"] = hand_case()
     return out
+
+
+def hand_case() -> dict[str, object]:
+    """The follower's hand I/O per tick, ``read()`` + ``write()``: old = the world inline (each call steps it to
+    the clock), new = ``physics = "process"`` (the newest state from shared memory; physics on its own clock).
+    Different worlds: their outputs are not compared."""
+    from teleimpedance.hal_sim.hand import SimHand
+    from teleimpedance.runtime.hal import HandCommand
+
+    hands = {
+        "old": SimHand(SimHand.Settings(object="soft_bottle", realtime=True)),
+        "new": SimHand(SimHand.Settings(object="soft_bottle", realtime=True, physics="process")),
+    }
+    calls: dict[str, object] = {"_compare": False, "_cleanup": []}
+    for label, hand in hands.items():
+        hand.configure()
+        hand.activate()
+        cmd = HandCommand((hand.limits.lower + hand.limits.upper) / 2)
+
+        def call(hand=hand, cmd=cmd):
+            hand.read()
+            hand.write(cmd)
+
+        calls[label] = call
+        calls["_cleanup"].append(hand.finalize)  # type: ignore[union-attr]
+    return calls
 
 
 def timed(pairs: dict, rounds: int, sleep_s: float) -> dict[str, list[float]]:
@@ -162,13 +192,14 @@ def main() -> int:
     ap.add_argument("--baseline", default="215b728", help="git revision of the old modules")
     ap.add_argument("--hot", type=int, default=5000, help="timed calls per version and case, back to back")
     ap.add_argument("--cold", type=int, default=500, help="timed calls per version and case after a 1 ms sleep")
+    ap.add_argument("--no-hand", action="store_true", help="leave out the hand case (it starts a physics process)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    all_cases = cases(args.baseline)
+    all_cases = cases(args.baseline, with_hand=not args.no_hand)
     for name, pairs in all_cases.items():  # same outputs before timing
         for _ in range(50):
             pairs.get("_tick", lambda: None)()
-            if pairs["old"]() != pairs["new"]():
+            if pairs.get("_compare", True) and pairs["old"]() != pairs["new"]():
                 print(f"{name}: old and new give different outputs", file=sys.stderr)
                 return 2
     rows = []
@@ -194,6 +225,9 @@ def main() -> int:
             f"{r['case']:10s} {h['old_us']:8.2f} {h['new_us']:7.2f} {h['ratio']:6.2f} | "
             f"{c['old_us']:8.2f} {c['new_us']:7.2f} {c['ratio']:6.2f} | {r['load'][0]:.2f} → {r['load'][1]:.2f}"
         )
+    for pairs in all_cases.values():
+        for cleanup in pairs.get("_cleanup", []):
+            cleanup()
     if args.json:
         Path(args.json).write_text(json.dumps({"baseline": args.baseline, "rows": rows}, indent=1))
     return 0

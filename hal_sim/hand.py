@@ -222,13 +222,13 @@ class SimHand(DexterousHand):
         )
         force_noise_n: float = Field(0.0, ge=0, description="std of Gaussian noise added to each force reading, N")
         seed: int = Field(0, description="seed of the force noise")
-        world: Literal["inline", "process"] = Field(
+        physics: Literal["inline", "process"] = Field(
             "inline",
             description="inline: the world steps in the loop's process on each read and write; process: in its "
             "own process on its own clock, the loop reads its newest state without waiting (needs realtime)",
         )
-        world_stall_s: float = Field(
-            0.5, gt=0, le=10, description="world = process: no new state for this long is a device error, s"
+        physics_stall_s: float = Field(
+            0.5, gt=0, le=10, description="physics = process: no new state for this long is a device error, s"
         )
         safe_mode: SafeModeSetting = "open"
         strict: StrictSetting = False
@@ -249,9 +249,10 @@ class SimHand(DexterousHand):
 
         @model_validator(mode="after")
         def _process_world_is_realtime(self):
-            if self.world == "process" and not self.realtime:
+            if self.physics == "process" and not self.realtime:
                 raise ValueError(
-                    'world = "process" steps on its own clock: set realtime = true (lockstep needs world = "inline")'
+                    'physics = "process" steps on its own clock: set realtime = true '
+                    '(lockstep needs physics = "inline")'
                 )
             return self
 
@@ -267,9 +268,9 @@ class SimHand(DexterousHand):
         self.settings = s = accept_settings(self.Settings, settings, "SimHand")
         obj = s.objects[0] if s.objects else s.object
         self.physics: PhysicsProcess | None = None
-        if s.world == "process":
+        if s.physics == "process":
             if world is not None:
-                raise ValueError('world = "process" runs its own world: a shared world needs world = "inline"')
+                raise ValueError('physics = "process" runs its own world: a shared world needs physics = "inline"')
             self._init_process(s, obj, clock)
             return
         if world is None:
@@ -302,7 +303,7 @@ class SimHand(DexterousHand):
             world.add_controller(self.object_sequence)
 
     def _init_process(self, s: Settings, obj: str | None, clock) -> None:
-        """``world = "process"``: the limits from a model built here (never stepped), the physics elsewhere."""
+        """``physics = "process"``: the limits from a model built here (never stepped), the physics elsewhere."""
         meta = SimWorld(obj, timestep=s.timestep)
         lower, upper = meta.hand_limits
         model_torque = meta.model.actuator_forcerange[meta.hand_actuators, 1].copy()
@@ -327,7 +328,7 @@ class SimHand(DexterousHand):
         self._no_torques = [0.0] * 6
         self.physics_target: tuple[float, ...] | None = None  # the physics side's firmware target (newest state)
         child = {"object": s.object, "objects": s.objects, "timestep": s.timestep, "max_torque": s.max_torque}
-        self.physics = PhysicsProcess(child, stall_s=s.world_stall_s)
+        self.physics = PhysicsProcess(child, stall_s=s.physics_stall_s)
 
     def report(self) -> dict:
         """What a daemon adds to its summary: the grasp episodes of an object sequence (empty without one)."""

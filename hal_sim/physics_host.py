@@ -1,4 +1,4 @@
-"""The physics side of ``world = "process"`` (see ``hal_sim/world/physics_process.py``): a lockstep
+"""The physics side of ``physics = "process"`` (see ``hal_sim/world/physics_process.py``): a lockstep
 :class:`~teleimpedance.hal_sim.hand.SimHand` stepped on CLOCK_MONOTONIC, trading commands and states with the
 loop through the shared-memory exchanges. Started by :class:`~.world.physics_process.PhysicsProcess` as
 ``python -m teleimpedance.hal_sim.physics_host PATH`` with its settings (JSON) on stdin."""
@@ -55,7 +55,7 @@ def run(path: str, settings: dict[str, Any]) -> int:
         print(f"{path}: not a physics exchange", file=sys.stderr)
         return 2
     max_catchup_s = float(settings.pop("max_catchup_s", 0.1))
-    hand = SimHand(SimHand.Settings(**{**settings, "world": "inline", "realtime": False}))
+    hand = SimHand(SimHand.Settings(**{**settings, "physics": "inline", "realtime": False}))
     hand.configure()
     world, firmware = hand.world, hand.firmware
     assert firmware is not None

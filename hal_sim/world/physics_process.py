@@ -1,4 +1,4 @@
-"""The MuJoCo world of a ``SimHand`` in its own process (``world = "process"``), stepping on its own clock.
+"""The MuJoCo world of a ``SimHand`` in its own process (``physics = "process"``), stepping on its own clock.
 
 The loop process keeps the HAL side (clipping, validation, faults, stamps, noise); the physics process owns a
 lockstep :class:`SimHand` (world, firmware, object sequence) and steps it every ``timestep`` of CLOCK_MONOTONIC.

@@ -31,7 +31,7 @@ def _realtime_hand() -> Subject:
 
 def _process_hand() -> Subject:
     """The world in its own process on the real clock: device time is real time."""
-    hand = SimHand(SimHand.Settings(object="hard_bottle", realtime=True, world="process"))
+    hand = SimHand(SimHand.Settings(object="hard_bottle", realtime=True, physics="process"))
 
     def received():
         target = hand.physics_target

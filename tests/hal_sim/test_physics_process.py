@@ -1,4 +1,4 @@
-"""The world in its own process (``world = "process"``, issue #15): the shared-memory exchange never hands out a
+"""The world in its own process (``physics = "process"``, issue #15): the shared-memory exchange never hands out a
 mixed record and never waits, a dead or stalled physics process is a counted device error, ``configure()``
 starts a new one, and the physics side's report reaches the loop side."""
 
@@ -89,7 +89,7 @@ def test_a_reader_beside_a_writer_in_another_process_never_sees_a_mixed_record()
 
 @pytest.fixture
 def process_hand():
-    hand = SimHand(SimHand.Settings(object="soft_bottle", realtime=True, world="process", world_stall_s=0.3))
+    hand = SimHand(SimHand.Settings(object="soft_bottle", realtime=True, physics="process", physics_stall_s=0.3))
     hand.configure()
     hand.activate()
     yield hand
@@ -117,7 +117,7 @@ def test_a_killed_physics_process_is_a_counted_device_error_and_configure_restar
     assert hand.read().positions[3] > 0.3  # it closes again
 
 
-def test_a_stopped_physics_process_is_a_stall_after_world_stall_s(process_hand):
+def test_a_stopped_physics_process_is_a_stall_after_physics_stall_s(process_hand):
     hand = process_hand
     os.kill(hand.physics.proc.pid, signal.SIGSTOP)
     try:
@@ -133,7 +133,7 @@ def test_a_stopped_physics_process_is_a_stall_after_world_stall_s(process_hand):
 
 
 def test_the_world_steps_on_its_own_clock_and_its_report_reaches_the_loop_side():
-    hand = SimHand(SimHand.Settings(objects=["sponge", "hard_bottle"], realtime=True, world="process"))
+    hand = SimHand(SimHand.Settings(objects=["sponge", "hard_bottle"], realtime=True, physics="process"))
     hand.configure()
     try:
         steps0 = hand.physics.state()[0]
@@ -151,11 +151,11 @@ def test_the_world_steps_on_its_own_clock_and_its_report_reaches_the_loop_side()
 
 def test_a_process_world_needs_realtime_and_its_own_world():
     with pytest.raises(InvalidSettings, match="set realtime = true"):
-        create("hand", "sim", {"world": "process"})
+        create("hand", "sim", {"physics": "process"})
     from teleimpedance.hal_sim.world import SimWorld
 
     with pytest.raises(InvalidSettings, match="shared world"):
-        create("hand", "sim", {"world": "process", "realtime": True}, world=SimWorld())
+        create("hand", "sim", {"physics": "process", "realtime": True}, world=SimWorld())
 
 
 def test_the_loop_side_read_is_cheap(process_hand):
