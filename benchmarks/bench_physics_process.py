@@ -8,12 +8,17 @@ in the way) and, for the process variant, ``physics = "process"`` under ``[devic
 per run: the 1-minute load average before it, follower overruns (% of ticks), follower tick p50/p99, the hand
 task's exec p50/p99, master overruns, one-way master → follower p50/p99, command age p50, and the stabilised
 grasp force per object (mean over its grasps); then the medians per variant.
+
+``--grasps``: instead, real-time adaptive grasps of each object by a 1 kHz loop in this process, the world inline
+and in its own process alternately: the stabilised force, F_r and K_r per run and their medians (the demo's
+grasps depend on the operator's timing; these only on the world).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -57,12 +62,75 @@ def row(variant: str, load: float, d: dict) -> dict:
     }
 
 
+def grasp(physics: str, seconds: float, obj: str) -> dict:
+    """One real-time adaptive grasp of ``obj`` by a 1 kHz sleep loop (hand read, FL-DCP pipeline, hand write)
+    toward 90 % closed, reached in 1.2 s: the stabilised force (mean of the five fingertips over the last
+    0.5 s), F_r, K_r."""
+    import time
+
+    import numpy as np
+
+    from teleimpedance.hal_sim.hand import SimHand
+    from teleimpedance.tasks.hand_pipeline import HandPipeline, HandPipelineParams
+
+    hand = SimHand(SimHand.Settings(object=obj, realtime=True, physics=physics))
+    hand.configure()
+    hand.activate()
+    pipe = HandPipeline(hand.limits.lower, hand.limits.upper, HandPipelineParams(mode="adaptive"))
+    lower, span = hand.limits.lower, hand.limits.upper - hand.limits.lower
+    forces, r = [], None
+    start = time.monotonic_ns()
+    next_ns = start
+    try:
+        while (now := time.monotonic_ns()) - start < seconds * 1e9:
+            state = hand.read()
+            closing = min((now - start) / 1.2e9, 1.0)  # the operator closes over 1.2 s, then holds
+            r = pipe.update(state, lower + 0.9 * closing * span, now, 0.001)
+            hand.write(r.command)
+            if now - start > (seconds - 0.5) * 1e9:
+                forces.append(float(np.mean(state.forces[:5])))
+            next_ns += 1_000_000
+            time.sleep(max(next_ns - time.monotonic_ns(), 0) / 1e9)
+    finally:
+        hand.finalize()
+    assert r is not None
+    # no sample in the window: the loop stalled past it (a loaded machine); NaN, left out of the medians
+    return {"force_n": float(np.mean(forces)) if forces else math.nan, "F_r": float(r.F_r), "K_r": float(r.K_r)}
+
+
+def grasps(runs: int) -> None:
+    print(
+        "real-time adaptive grasps, 4 s, target ramped to 90 % closed in 1.2 s: stabilised N (mean of 5 tips, "
+        "last 0.5 s), F_r, K_r"
+    )
+    got: dict[tuple[str, str], list[dict]] = {}
+    for i in range(runs):
+        for obj in ("sponge", "soft_bottle", "hard_bottle"):
+            for physics in ("inline", "process"):
+                load = os.getloadavg()[0]
+                g = grasp(physics, 4.0, obj)
+                got.setdefault((obj, physics), []).append(g)
+                print(
+                    f"  run {i} {obj:12s} {physics:8s} load {load:5.2f}: {g['force_n']:.3f} N  F_r {g['F_r']:.3f}"
+                    f"  K_r {g['K_r']:.3f}",
+                    flush=True,
+                )
+    print("medians")
+    for (obj, physics), gs in got.items():
+        med = {k: statistics.median([g[k] for g in gs if math.isfinite(g[k])] or [math.nan]) for k in gs[0]}
+        print(f"  {obj:12s} {physics:8s} {med['force_n']:.3f} N  F_r {med['F_r']:.3f}  K_r {med['K_r']:.3f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=3, help="demo runs per variant")
     ap.add_argument("--duration", type=float, default=15.0, help="seconds per demo")
+    ap.add_argument("--grasps", action="store_true", help="instead: real-time grasps in this process, per object")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    if args.grasps:
+        grasps(args.runs)
+        return 0
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)

@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_wire.py [--baseline 215b728] [--hot 20000] [--cold 300] [--json FILE]
 
 The previous codec is ``runtime/transport/wire.py`` at ``--baseline`` (read with ``git show`` and loaded as a
-module of its own: it imports only numpy and the standard library). Both encode the same messages, built as
+module of its own: it imports only numpy and the standard library); the new one is the working tree's, loaded
+the same way. Both encode the same messages, built as
 the daemons build them (numpy arrays from the HAL and the pipeline, enums, ints), and their payloads are
 checked equal byte for byte before anything is timed. ``encode`` is ``wire.encode(msg, ...)``; ``into`` is the
 new codec's ``wire.encode_into(buffer, msg, ...)`` (``pack_into`` one reused buffer) against the old ``encode``;
@@ -15,8 +16,10 @@ new codec's ``wire.encode_into(buffer, msg, ...)`` (``pack_into`` one reused buf
   branch predictors cooled by the sleep), again alternating.
 
 Times are ``perf_counter_ns`` around one call (its ~50 ns overhead is in both columns), in µs; the table gives
-medians, ``ratio`` = new / old (below 1: faster) and ``pair`` = encode + decode medians. Verdict: exits 1 if
-any message's encode or decode median got more than 5 % slower (the noise margin on this shared machine).
+medians, ``ratio`` = new / old (below 1: faster) and ``pair`` = encode + decode medians. ``A/A`` is the same
+ratio for the old codec loaded a second time and timed beside itself: the harness's own bias (5-13 % on
+2026-12-20 for identical code: the later-loaded module, or its place in the interleave, times slower).
+Verdict: exits 1 if any message's encode or decode ratio is more than 5 % above max(A/A, 1).
 """
 
 from __future__ import annotations
@@ -51,14 +54,21 @@ def _module(name: str, src: str, where: str):
     return mod
 
 
-def load_baseline(rev: str):
-    """``runtime/transport/wire.py`` at ``rev`` as the module ``wire_baseline`` (with its ``wire_layout`` of the
-    same revision, when it has one, as ``wire_layout_baseline``)."""
-    src = _git_show(rev, "runtime/transport/wire.py")
+def load_baseline(rev: str | None, suffix: str = "baseline"):
+    """``runtime/transport/wire.py`` at ``rev`` (``None``: the working tree) as the module ``wire_<suffix>``, with
+    its ``wire_layout`` of the same revision, when it has one, as ``wire_layout_<suffix>``. Both codecs are loaded
+    this way: an imported module and an exec'd one differ by a few % in call cost (measured: identical generated
+    code, 0.29 against 0.31 µs), more than the verdict's margin."""
+
+    def text(path: str) -> str:
+        return (ROOT / path).read_text() if rev is None else _git_show(rev, path)
+
+    where = rev or "tree"
+    src = text("runtime/transport/wire.py")
     if "from .wire_layout import" in src:
-        _module("wire_layout_baseline", _git_show(rev, "runtime/transport/wire_layout.py"), f"{rev}:wire_layout.py")
-        src = src.replace("from .wire_layout import", "from wire_layout_baseline import")
-    return _module("wire_baseline", src, f"{rev}:runtime/transport/wire.py")
+        _module(f"wire_layout_{suffix}", text("runtime/transport/wire_layout.py"), f"{where}:wire_layout.py")
+        src = src.replace("from .wire_layout import", f"from wire_layout_{suffix} import")
+    return _module(f"wire_{suffix}", src, f"{where}:runtime/transport/wire.py")
 
 
 def messages(w) -> dict:
@@ -187,14 +197,14 @@ def main() -> int:
     ap.add_argument("--cold", type=int, default=300, help="timed calls after a 1 ms sleep, per codec, message, op")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    from teleimpedance.runtime.transport import wire as new
-
     old = load_baseline(args.baseline)
+    new = load_baseline(None, "tree")
+    again = load_baseline(args.baseline, "again")  # the old codec once more: the harness's own bias (A/A)
     rows = []
     for name in messages(new):
         fns = {}
         payloads = {}
-        for label, w in (("old", old), ("new", new)):
+        for label, w in (("old", old), ("new", new), ("aa", again)):
             enc, dec, payloads[label] = calls(w, messages(w)[name])
             fns[(label, "encode")], fns[(label, "decode")] = enc, dec
         msg, buf = messages(new)[name], bytearray(len(payloads["new"]))
@@ -216,28 +226,39 @@ def main() -> int:
         for mode, got in (("hot", hot), ("cold", cold)):
             for op in ("encode", "decode", "into"):
                 o, n = statistics.median(got[("old", op)]), statistics.median(got[("new", op)])
-                row[f"{mode}_{op}"] = {"old_us": o, "new_us": n, "ratio": n / o}
+                aa = statistics.median(got[("aa", op if op != "into" else "encode")]) / o
+                row[f"{mode}_{op}"] = {"old_us": o, "new_us": n, "ratio": n / o, "aa": aa}
             pair_old = row[f"{mode}_encode"]["old_us"] + row[f"{mode}_decode"]["old_us"]
             pair_new = row[f"{mode}_encode"]["new_us"] + row[f"{mode}_decode"]["new_us"]
-            row[f"{mode}_pair"] = {"old_us": pair_old, "new_us": pair_new, "ratio": pair_new / pair_old}
+            pair_aa = (row[f"{mode}_encode"]["aa"] * row[f"{mode}_encode"]["old_us"] + row[f"{mode}_decode"]["aa"]
+                       * row[f"{mode}_decode"]["old_us"]) / pair_old  # fmt: skip
+            row[f"{mode}_pair"] = {"old_us": pair_old, "new_us": pair_new, "ratio": pair_new / pair_old, "aa": pair_aa}
         rows.append(row)
 
     def cell(d):
-        return f"{d['old_us']:6.2f} {d['new_us']:6.2f} {d['ratio']:5.2f}"
+        return f"{d['old_us']:6.2f} {d['new_us']:6.2f} {d['ratio']:5.2f} {d['aa']:5.2f}"
 
     print(
         f"wire codec, medians in µs (old = {args.baseline}, new = this tree), ratio new/old; hot n={args.hot}, "
         f"cold n={args.cold} (1 ms sleep before each call)"
     )
-    columns = f"{'old':>6s} {'new':>6s} {'ratio':>5s}"
+    columns = f"{'old':>6s} {'new':>6s} {'ratio':>5s} {'A/A':>5s}"
     print(f"{'message':14s} {'op':6s}     {columns}  |       {columns}")
     slower = []
     for row in rows:
         for op in ("encode", "into", "decode", "pair"):
             print(f"{row['message']:14s} {op:6s} hot {cell(row[f'hot_{op}'])}  |  cold {cell(row[f'cold_{op}'])}")
             if op in ("encode", "decode"):
-                slower += [f"{row['message']} {op} {m}" for m in ("hot", "cold") if row[f"{m}_{op}"]["ratio"] > MARGIN]
-    verdict = "PASS: no message more than 5 % slower" if not slower else "FAIL: slower: " + ", ".join(slower)
+                slower += [
+                    f"{row['message']} {op} {m}"
+                    for m in ("hot", "cold")
+                    if row[f"{m}_{op}"]["ratio"] > MARGIN * max(row[f"{m}_{op}"]["aa"], 1.0)
+                ]
+    verdict = (
+        "PASS: no message more than 5 % slower than the A/A ratio"
+        if not slower
+        else "FAIL: slower: " + ", ".join(slower)
+    )
     print(verdict)
     if args.json:
         Path(args.json).write_text(json.dumps({"baseline": args.baseline, "rows": rows, "slower": slower}, indent=1))

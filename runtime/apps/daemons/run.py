@@ -184,7 +184,10 @@ def _open_window(devices, scheduler):
 
     found = next((w for w in map(sim_world, devices) if w is not None), None)
     if found is None:
-        raise DaemonError("--viewer: the follower's device has no MuJoCo world to show")
+        raise DaemonError(
+            "--viewer: the follower's device has no MuJoCo world to show in this process (a sim hand with "
+            'physics = "process" steps it elsewhere: set physics = "inline" in its settings to watch it)'
+        )
     try:
         window = MujocoWindow(*found).open()
     except RuntimeError as exc:
