@@ -15,7 +15,9 @@ What must hold:
 - A physics process that exits (or is killed) is seen by the loop at its next read once no new state has come
   for ``check_after_s``: :meth:`PhysicsProcess.state` raises :class:`PhysicsGone`; one that is alive but has
   published nothing for ``stall_s`` raises it too. The physics process exits by itself when its parent dies
-  (``PR_SET_PDEATHSIG``, and its parent id checked every 100 batches). The physics side is
+  (``PR_SET_PDEATHSIG``, and its parent id checked every 100 batches). ``PR_SET_PDEATHSIG`` fires when
+  the parent *thread* that started it ends: call :meth:`PhysicsProcess.start` (``configure()``) from a thread
+  that lives as long as the hand (the daemons' main thread). The physics side is
   ``hal_sim/physics_host.py`` (``python -m teleimpedance.hal_sim.physics_host``).
 """
 
@@ -28,6 +30,7 @@ import secrets
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -78,6 +81,7 @@ class PhysicsProcess:
         self.stall_ns = int(stall_s * 1e9)
         self.start_timeout_s = start_timeout_s
         self.proc: subprocess.Popen[bytes] | None = None
+        self._stderr: Any = None  # the physics process's stderr (a temporary file)
         self._path: Path | None = None
         self._map: mmap.mmap | None = None
         self.commands: Exchange | None = None
@@ -101,14 +105,17 @@ class PhysicsProcess:
         self.states = Exchange(self._map, STATES_AT, STATE)
         self._newest, self._newest_n = None, 0
         cmd = [sys.executable, "-m", "teleimpedance.hal_sim.physics_host", str(path)]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        # stderr into an unnamed file, never a pipe: a pipe nobody drains would block a chatty physics process
+        self._stderr = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr)
         assert self.proc.stdin is not None
         self.proc.stdin.write(json.dumps(self.settings).encode())
         self.proc.stdin.close()
         end = time.monotonic() + self.start_timeout_s
         while self.states.published == 0:
             if self.proc.poll() is not None:
-                err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr else ""
+                self._stderr.seek(0)
+                err = self._stderr.read().decode(errors="replace")
                 self._close_map()
                 raise PhysicsGone(f"the physics process exited at start (code {self.proc.returncode}): {err[-800:]}")
             if time.monotonic() > end:
@@ -123,7 +130,7 @@ class PhysicsProcess:
         """Ask for the final report, stop the process (bounded: then killed) and unmap. Idempotent."""
         proc = self.proc
         if proc is not None and proc.poll() is None and self._map is not None:
-            self.report(timeout_s=2.0)
+            self.report(timeout_s=5.0)
             U64.pack_into(self._map, STOP_AT, 1)
             try:
                 proc.wait(timeout=2.0)
@@ -134,6 +141,9 @@ class PhysicsProcess:
         self._close_map()
 
     def _close_map(self) -> None:
+        if self._stderr is not None and self.proc is None:
+            self._stderr.close()
+            self._stderr = None
         if self._path is not None:
             self._path.unlink(missing_ok=True)
             self._path = None
@@ -185,7 +195,7 @@ class PhysicsProcess:
         """How long ago the newest state arrived (loop clock)."""
         return time.monotonic_ns() - self._newest_at
 
-    def report(self, timeout_s: float = 2.0) -> dict[str, Any]:
+    def report(self, timeout_s: float = 5.0) -> dict[str, Any]:
         """The physics side's ``SimHand.report()`` (asked for and waited on, bounded; the last one when gone)."""
         m = self._map
         if m is None or not self.alive:

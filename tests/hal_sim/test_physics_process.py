@@ -44,16 +44,16 @@ def test_a_lapped_slot_is_given_up_after_two_looks_and_counted():
     assert reader.read() == (5, (5,) * 16)
 
 
-def _write_forever(name: str, seconds: float) -> None:
+def _write_until_stopped(name: str, stop) -> None:
     from multiprocessing import shared_memory
 
     shm = shared_memory.SharedMemory(name=name)
     writer = Exchange(shm.buf, 0, RECORD)
-    end = time.monotonic() + seconds
     n = 0
-    while time.monotonic() < end:
-        n += 1
-        writer.write(*([n] * 16))
+    while not stop.is_set():
+        for _ in range(1000):
+            n += 1
+            writer.write(*([n] * 16))
     writer.release()
     shm.close()
 
@@ -61,15 +61,17 @@ def _write_forever(name: str, seconds: float) -> None:
 def test_a_reader_beside_a_writer_in_another_process_never_sees_a_mixed_record():
     from multiprocessing import shared_memory
 
+    ctx = multiprocessing.get_context("spawn")
     shm = shared_memory.SharedMemory(create=True, size=Exchange.size(RECORD))
+    reader = Exchange(shm.buf, 0, RECORD)
+    stop = ctx.Event()
+    proc = ctx.Process(target=_write_until_stopped, args=(shm.name, stop))
     try:
-        reader = Exchange(shm.buf, 0, RECORD)
-        proc = multiprocessing.get_context("spawn").Process(target=_write_forever, args=(shm.name, 1.5))
         proc.start()
-        reads = consistent = 0
-        end = time.monotonic() + 10
+        end = time.monotonic() + 60  # the writer's start (a spawned interpreter) can take seconds under load
         while reader.published == 0 and time.monotonic() < end:
             time.sleep(0.001)
+        reads = consistent = 0
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
             got = reader.read()
@@ -78,11 +80,12 @@ def test_a_reader_beside_a_writer_in_another_process_never_sees_a_mixed_record()
                 n, values = got
                 assert values == (n,) * 16, (n, values)
                 consistent += 1
-        proc.join(5)
         assert reads > 1000 and consistent > 0.5 * reads  # torn reads happen (counted) but are the exception
         assert reader.torn == reads - consistent
-        reader.release()
     finally:
+        stop.set()
+        proc.join(10)
+        reader.release()
         shm.close()
         shm.unlink()
 
@@ -136,11 +139,15 @@ def test_the_world_steps_on_its_own_clock_and_its_report_reaches_the_loop_side()
     hand = SimHand(SimHand.Settings(objects=["sponge", "hard_bottle"], realtime=True, physics="process"))
     hand.configure()
     try:
-        steps0 = hand.physics.state()[0]
+        first = hand.physics.state()
+        t0 = time.monotonic()
         time.sleep(0.5)
         hand.read()
-        steps = hand.physics.state()[0] - steps0
-        assert 300 < steps <= 520  # 1 ms steps on its own clock, nobody reading in between
+        last = hand.physics.state()
+        elapsed_steps = (time.monotonic() - t0) * 1000 + 1  # 1 ms steps
+        stepped = last[0] - first[0]
+        assert stepped > 50  # it stepped with nobody reading (a loaded machine may slip steps: counted in [2])
+        assert stepped + last[2] - first[2] <= elapsed_steps + 2  # never ahead of its clock
         assert hand.world is None
         assert list(hand.report()) == ["object_sequence"]
     finally:
@@ -167,3 +174,13 @@ def test_the_loop_side_read_is_cheap(process_hand):
         times.append(time.perf_counter_ns() - t0)
         time.sleep(0.001)
     assert np.median(times) < 500_000  # µs-scale; generous bound for a loaded 2-core machine
+
+
+def test_a_physics_process_that_fails_at_start_says_why():
+    from teleimpedance.hal_sim.world.physics_process import PhysicsGone, PhysicsProcess
+
+    physics = PhysicsProcess({"object": "no_such_object"})
+    with pytest.raises(PhysicsGone, match=r"(?s)exited at start \(code 1\).*no_such_object"):
+        physics.start()
+    physics.stop()
+    assert not physics.alive
