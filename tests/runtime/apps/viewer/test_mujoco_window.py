@@ -85,6 +85,8 @@ def xvfb():
 @pytest.mark.timeout(120)
 def test_under_a_virtual_display_the_window_mirrors_the_running_world(tmp_path, xvfb):
     rig = loopback_rig(tmp_path)
+    # the window shows the follower's own world: the demo rig's physics process has none in the follower
+    rig.write_text(rig.read_text().replace('physics = "process"', 'physics = "inline"'))
     kwargs = {"role": "follower", "rig_path": str(rig), "duration_s": 4.0, "json_status": True, "viewer": True}
     with ChildProcess(run_daemon, kwargs, name="follower", env={"DISPLAY": xvfb}) as child:
         rc = child.wait(90)
