@@ -23,14 +23,12 @@ what the loop sees on this VM). Old and new alternate call by call. Medians in Â
 from __future__ import annotations
 
 import argparse
-import gc
 import importlib.util
 import json
 import os
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +36,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_wire import load_baseline as load_wire_baseline  # noqa: E402
+
+from teleimpedance.runtime.apps.hot_cold import LOOP_PERIOD_S, per_call_us  # noqa: E402
 
 
 def load_module(rev: str, path: str):
@@ -168,23 +168,8 @@ def hand_case() -> dict[str, object]:
 
 
 def timed(pairs: dict, rounds: int, sleep_s: float) -> dict[str, list[float]]:
-    clock = time.perf_counter_ns
-    got: dict[str, list[float]] = {"old": [], "new": []}
-    tick = pairs.get("_tick", lambda: None)
-    gc.disable()
-    try:
-        for i in range(rounds):
-            tick()
-            for label in ("old", "new") if i % 2 == 0 else ("new", "old"):
-                fn = pairs[label]
-                if sleep_s:
-                    time.sleep(sleep_s)
-                t0 = clock()
-                fn()
-                got[label].append((clock() - t0) / 1e3)
-    finally:
-        gc.enable()
-    return got
+    """Old and new alternating call by call (the shared helper), a new input for both before each round."""
+    return per_call_us({"old": pairs["old"], "new": pairs["new"]}, rounds, sleep_s, before_round=pairs.get("_tick"))
 
 
 def main() -> int:
@@ -206,7 +191,7 @@ def main() -> int:
     for name, pairs in all_cases.items():
         load_before = os.getloadavg()[0]
         row = {"case": name}
-        for mode, n, sleep_s in (("hot", args.hot, 0.0), ("cold", args.cold, 0.001)):
+        for mode, n, sleep_s in (("hot", args.hot, 0.0), ("cold", args.cold, LOOP_PERIOD_S)):
             got = timed(pairs, n, sleep_s)
             o, w = statistics.median(got["old"]), statistics.median(got["new"])
             row[mode] = {"old_us": o, "new_us": w, "ratio": w / o}

@@ -4,9 +4,10 @@
         [--baseline TREE] [--out runs/bench-demo-<time>] [--json FILE] [--markdown FILE]
 
 Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same
-with ``--no-rt``; ``--baseline TREE`` adds ``base``, another checkout's own ``.venv/bin/teleimpedance demo`` (e.g.
-main before a change), run in the same rounds. Each round runs every variant once, in turn, so drift in the
-machine's load spreads over all of them.
+with ``--no-rt``; ``rt-noalign`` the shipped demo with ``[scheduler] phase_align = false`` (the follower's grid
+left where it started: what the phase alignment buys); ``--baseline TREE`` adds ``base``, another checkout's
+own ``.venv/bin/teleimpedance demo`` (e.g. main before a change), run in the same rounds. Each round runs every
+variant once, in turn, so drift in the machine's load spreads over all of them.
 
 Per run, from the demo's own ``summary.json`` (runtime/apps/demo/report.py): follower and master overrun rate
 (overruns / ticks), loop rate (the base rate times the share of periods the scheduler ran: it skips the ones it
@@ -180,6 +181,26 @@ def markdown(table: dict[str, dict[str, str]], args, loads: list[float]) -> str:
     return "\n".join(lines) + "\n"
 
 
+VARIANTS = ("rt", "no-rt", "rt-noalign")
+
+
+def rig_without_alignment(out: Path) -> Path:
+    """deploy/demo.toml with ``[scheduler] phase_align = false``, written into ``out`` (the file names no other
+    file, so it runs from there)."""
+    import tomllib
+
+    text = (HERE.parent / "deploy" / "demo.toml").read_text()
+    assert "phase_align" not in text, "deploy/demo.toml sets phase_align: edit it here instead of adding it"
+    marker = "[scheduler]\n"
+    assert marker in text
+    text = text.replace(marker, marker + "phase_align = false\n", 1)
+    assert tomllib.loads(text)["scheduler"]["phase_align"] is False
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "demo-noalign.toml"
+    path.write_text(text)
+    return path
+
+
 def run_once(cmd: list[str], out: Path, seconds: float, cwd: Path) -> tuple[dict, dict[int, float], int]:
     """``cmd`` is the CLI and the demo's extra arguments."""
     out.mkdir(parents=True, exist_ok=True)
@@ -206,7 +227,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=5, help="runs per variant (default 5)")
     ap.add_argument("--seconds", type=float, default=20.0, help="demo duration per run, s (default 20)")
-    ap.add_argument("--variants", default="rt,no-rt", help="comma-separated: rt, no-rt (default both)")
+    ap.add_argument("--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-noalign (default rt,no-rt)")
     ap.add_argument("--baseline", default=None, metavar="TREE", help="also run TREE/.venv/bin/teleimpedance demo")
     ap.add_argument("--out", default=None, help="folder for the runs (default runs/bench-demo-<time>)")
     ap.add_argument("--json", default=None, help="write every run's figures and the table to FILE")
@@ -215,18 +236,21 @@ def main() -> int:
     if args.runs < 1 or not 1.0 <= args.seconds <= 600.0:
         ap.error("--runs must be at least 1 and --seconds between 1 and 600")
     here_cli = str(Path(sys.executable).parent / "teleimpedance")
+    out = Path(args.out or f"runs/bench-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     commands: dict[str, tuple[list[str], Path]] = {}
     for v in [x.strip() for x in args.variants.split(",") if x.strip()]:
-        if v not in ("rt", "no-rt"):
-            ap.error(f"unknown variant {v!r}: rt, no-rt")
-        commands[v] = ([here_cli, *(["--no-rt"] if v == "no-rt" else [])], HERE.parent)
+        if v not in VARIANTS:
+            ap.error(f"unknown variant {v!r}: {', '.join(VARIANTS)}")
+        extra = ["--no-rt"] if v == "no-rt" else []
+        if v == "rt-noalign":
+            extra = ["--rig", str(rig_without_alignment(out))]
+        commands[v] = ([here_cli, *extra], HERE.parent)
     if args.baseline:
         tree = Path(args.baseline).resolve()
         cli = tree / ".venv" / "bin" / "teleimpedance"
         if not cli.exists():
             ap.error(f"--baseline {tree}: no {cli} (run make sync there)")
         commands["base"] = ([str(cli)], tree)
-    out = Path(args.out or f"runs/bench-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     console = Console()
     runs: list[dict] = []
     with Progress(console=console) as progress:

@@ -27,15 +27,22 @@ LOOP_PERIOD_S = 1e-3
 
 
 def per_call_us(
-    fns: Mapping[str, Callable[[], object]], calls: int, sleep_s: float, clock: Callable[[], int] = time.perf_counter_ns
+    fns: Mapping[str, Callable[[], object]],
+    calls: int,
+    sleep_s: float,
+    clock: Callable[[], int] = time.perf_counter_ns,
+    before_round: Callable[[], object] | None = None,
 ) -> dict[str, list[float]]:
-    """Per-call times (µs) of each function, interleaved call by call, each call after ``sleep_s`` if > 0."""
+    """Per-call times (µs) of each function, interleaved call by call, each call after ``sleep_s`` if > 0;
+    ``before_round`` (untimed) runs before each round of one call per function (e.g. a new input for all)."""
     out: dict[str, list[float]] = {k: [] for k in fns}
     items = list(fns.items())
     enabled = gc.isenabled()
     gc.disable()
     try:
         for i in range(calls):
+            if before_round is not None:
+                before_round()
             for key, fn in items if i % 2 == 0 else items[::-1]:
                 if sleep_s > 0:
                     time.sleep(sleep_s)

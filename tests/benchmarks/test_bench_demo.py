@@ -17,7 +17,7 @@ bench_demo = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bench_demo)
 
 #: Benchmarks that time a whole loop or the whole demo, not a task's call: no hot/cold per call applies.
-WHOLE_LOOP = {"bench_scheduler.py", "bench_viewer.py", "bench_demo.py"}
+WHOLE_LOOP = {"bench_scheduler.py", "bench_viewer.py", "bench_demo.py", "bench_physics_process.py"}
 
 
 def summary() -> dict:
@@ -80,3 +80,16 @@ def test_every_per_task_benchmark_reports_the_cold_figure_through_the_shared_hel
         if path.name in WHOLE_LOOP:
             continue
         assert "runtime.apps.hot_cold import" in path.read_text(), f"{path.name} reports no cold figure"
+
+
+def test_the_noalign_variant_is_the_shipped_demo_with_phase_alignment_off(tmp_path):
+    import tomllib
+
+    from teleimpedance.runtime.apps.config import load_rig
+
+    path = bench_demo.rig_without_alignment(tmp_path)
+    shipped = tomllib.loads((REPO_ROOT / "deploy" / "demo.toml").read_text())
+    changed = tomllib.loads(path.read_text())
+    assert changed["scheduler"].pop("phase_align") is False
+    assert changed == shipped  # nothing else differs
+    assert load_rig(str(path)).scheduler.phase_align is False
