@@ -4,8 +4,8 @@
         [--baseline TREE] [--out runs/bench-demo-<time>] [--json FILE] [--markdown FILE]
 
 Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same
-with ``--no-rt``; ``rt-noalign`` the shipped demo with ``[scheduler] phase_align = false`` (the follower's grid
-left where it started: what the phase alignment buys); ``--baseline TREE`` adds ``base``, another checkout's
+with ``--no-rt``; ``rt-align`` the shipped demo with ``[scheduler] phase_align = true`` (the follower's grid
+follows the commands' phase: what the alignment buys); ``--baseline TREE`` adds ``base``, another checkout's
 own ``.venv/bin/teleimpedance demo`` (e.g. main before a change), run in the same rounds. Each round runs every
 variant once, in turn, so drift in the machine's load spreads over all of them.
 
@@ -181,11 +181,11 @@ def markdown(table: dict[str, dict[str, str]], args, loads: list[float]) -> str:
     return "\n".join(lines) + "\n"
 
 
-VARIANTS = ("rt", "no-rt", "rt-noalign")
+VARIANTS = ("rt", "no-rt", "rt-align")
 
 
-def rig_without_alignment(out: Path) -> Path:
-    """deploy/demo.toml with ``[scheduler] phase_align = false``, written into ``out`` (the file names no other
+def rig_with_alignment(out: Path) -> Path:
+    """deploy/demo.toml with ``[scheduler] phase_align = true``, written into ``out`` (the file names no other
     file, so it runs from there)."""
     import tomllib
 
@@ -193,10 +193,10 @@ def rig_without_alignment(out: Path) -> Path:
     assert "phase_align" not in text, "deploy/demo.toml sets phase_align: edit it here instead of adding it"
     marker = "[scheduler]\n"
     assert marker in text
-    text = text.replace(marker, marker + "phase_align = false\n", 1)
-    assert tomllib.loads(text)["scheduler"]["phase_align"] is False
+    text = text.replace(marker, marker + "phase_align = true\n", 1)
+    assert tomllib.loads(text)["scheduler"]["phase_align"] is True
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "demo-noalign.toml"
+    path = out / "demo-align.toml"
     path.write_text(text)
     return path
 
@@ -227,7 +227,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=5, help="runs per variant (default 5)")
     ap.add_argument("--seconds", type=float, default=20.0, help="demo duration per run, s (default 20)")
-    ap.add_argument("--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-noalign (default rt,no-rt)")
+    ap.add_argument("--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-align (default rt,no-rt)")
     ap.add_argument("--baseline", default=None, metavar="TREE", help="also run TREE/.venv/bin/teleimpedance demo")
     ap.add_argument("--out", default=None, help="folder for the runs (default runs/bench-demo-<time>)")
     ap.add_argument("--json", default=None, help="write every run's figures and the table to FILE")
@@ -242,8 +242,8 @@ def main() -> int:
         if v not in VARIANTS:
             ap.error(f"unknown variant {v!r}: {', '.join(VARIANTS)}")
         extra = ["--no-rt"] if v == "no-rt" else []
-        if v == "rt-noalign":
-            extra = ["--rig", str(rig_without_alignment(out))]
+        if v == "rt-align":
+            extra = ["--rig", str(rig_with_alignment(out))]
         commands[v] = ([here_cli, *extra], HERE.parent)
     if args.baseline:
         tree = Path(args.baseline).resolve()

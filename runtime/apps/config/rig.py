@@ -71,9 +71,10 @@ class SchedulerConfig(Section):
     warn_execution_us: float = Field(300.0, gt=0, description="Tick execution p99 above this is reported as a warning.")
     status_hz: float = Field(2.0, ge=0.1, le=50, description="Rate of the status line printed by daemons.")
     phase_align: bool = Field(
-        True,
+        False,
         description="Followers move their tick grid (a few µs a tick) so commands arrive just before a tick "
-        "instead of waiting up to a period (docs/scheduler.md); real clock only.",
+        "instead of waiting up to a period (docs/scheduler.md); real clock only. Off by default: on the demo it "
+        "measured no better (docs/benchmarks.md).",
     )
 
 
