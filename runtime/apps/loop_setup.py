@@ -24,10 +24,16 @@ ZENOH_THREADS = r"(app|acc|net|rx|tx)-\d+"
 
 
 def build_scheduler(
-    rig: RigConfig, *, name: str = "loop", role: str | None = None, apply_rt_setup: bool = True
+    rig: RigConfig,
+    *,
+    name: str = "loop",
+    role: str | None = None,
+    apply_rt_setup: bool = True,
+    skip_reason: str = "RT setup skipped (--no-rt)",
 ) -> tuple[Scheduler, RtSetup]:
     """A scheduler per the rig file, and the ``role`` daemon's RT setup of the calling thread and its process's
-    zenoh threads (``role`` None: the shared ``[rt]`` table; ``"auto"`` CPUs then pin nothing)."""
+    zenoh threads (``role`` None: the shared ``[rt]`` table; ``"auto"`` CPUs then pin nothing). Without
+    ``apply_rt_setup`` every step is reported not applied, with ``skip_reason``."""
     sc = rig.scheduler
     rt = rig.rt.for_role(role) if role in LOOP_ROLES else rig.rt.shared()
     table = f"rt.{role}" if role in LOOP_ROLES else "rt"
@@ -38,7 +44,7 @@ def build_scheduler(
         setup = RtSetup(skipped_rt("virtual clock: simulated time, no real-time setup", table=table, **requested))
     elif not apply_rt_setup:
         clock = RealClock(spin_ns=sc.spin_us * 1000)
-        setup = RtSetup(skipped_rt("RT setup skipped (--no-rt)", table=table, **requested))
+        setup = RtSetup(skipped_rt(skip_reason, table=table, **requested))
     else:
         clock = RealClock(spin_ns=sc.spin_us * 1000)
         setup = _apply(rt, role, table)

@@ -84,3 +84,11 @@ def test_no_rt_and_the_virtual_clock_still_report_every_step():
     _, setup = build_scheduler(real, apply_rt_setup=False)
     assert [s.name for s in setup.steps] == DAEMON_STEPS and "--no-rt" in setup.steps[3].detail
     assert apply_rt(gc="normal")[4].line().endswith('(enable: [rt] gc = "slack" | "disabled")')
+
+
+def test_a_skipped_setup_reports_the_reason_it_was_given():
+    real = parse_rig({"rig": {"name": "r"}, "rt": {"mlockall": True}})
+    _, setup = build_scheduler(real, role="follower", apply_rt_setup=False, skip_reason="RT setup skipped: --viewer")
+    mlock = next(s for s in setup.steps if s.name == "mlockall")
+    assert not mlock.applied and mlock.detail == "RT setup skipped: --viewer"
+    assert mlock.knob == "[rt.follower] mlockall = true"

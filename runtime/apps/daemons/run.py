@@ -111,7 +111,13 @@ def run_daemon(
     daemon = scheduler = window = None
     rt_setup = RtSetup([])
     try:
-        scheduler, rt_setup = build_scheduler(rig, name=role, role=role, apply_rt_setup=not no_rt)
+        scheduler, rt_setup = build_scheduler(
+            rig,
+            name=role,
+            role=role,
+            apply_rt_setup=not (no_rt or viewer),
+            skip_reason=VIEWER_NO_RT if viewer and not no_rt else "RT setup skipped (--no-rt)",
+        )
         if viewer:
             window = _open_window(devices, scheduler)
         daemon = kind.build(rig, devices, transport, base_dir=base_dir, out=out, json_status=json_status)
@@ -178,6 +184,12 @@ def run_daemon(
         print_timing(snapshot, rt_lines, title=f"timing: {role}")
         print(f"{role} stopped: {snapshot['stop_reason']}")
     return status
+
+
+#: MuJoCo's window (GLFW, Mesa's software renderer, a render thread) crashed the follower with SIGSEGV under the
+#: demo rig's RT setup, in 3 of 3 runs under Xvfb, and not without it (which step: not isolated; mlockall alone
+#: is not it). The window is a development view, so a follower with it runs without the RT setup, and says so.
+VIEWER_NO_RT = "RT setup skipped: --viewer (MuJoCo's window crashes the follower under it)"
 
 
 def _check_viewer(rig, role: str) -> None:
