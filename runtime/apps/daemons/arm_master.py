@@ -50,7 +50,7 @@ from teleimpedance.runtime.apps.daemons.base import Daemon
 from teleimpedance.runtime.apps.daemons.common import DaemonError, StatusWriter, every, finite_or_none
 from teleimpedance.runtime.apps.daemons.master_authority import MasterAuthority
 from teleimpedance.runtime.apps.daemons.peer_mode import FollowerModeView
-from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus
+from teleimpedance.runtime.apps.daemons.status import LatencyStatus, LoopStatus, MasterDaemonStatus
 from teleimpedance.runtime.hal import DeviceError, EmgSensor, HapticStylus
 from teleimpedance.runtime.ports import Mode, Port
 from teleimpedance.runtime.task import FunctionTask
@@ -88,7 +88,7 @@ def luo_params(cfg, base_dir: Path) -> LuoParams:
 
 
 @dataclass(slots=True)
-class ArmMasterStatus(DaemonStatus):
+class ArmMasterStatus(MasterDaemonStatus):
     """The arm master's status (the JSON ``status`` event, the status line and the status message)."""
 
     wire_role: ClassVar[wire.Role] = wire.Role.MASTER
@@ -118,22 +118,6 @@ class ArmMasterStatus(DaemonStatus):
     device_problems: dict[str, Any] = field(default_factory=dict)
     status_skipped: int = 0
     skill: dict[str, Any] | None = None  # source, tau_s, duration_s, done, blending, switches, takeovers
-
-    def as_dict(self) -> dict[str, Any]:
-        d = DaemonStatus.as_dict(self)
-        return {"role": d.pop("role"), "device": d.pop("device"), **d}
-
-    def wire_mode(self) -> int:
-        return wire.MasterMode.RUNNING if self.mode == "running" else wire.MasterMode.ERROR
-
-    def peer_present(self) -> bool:
-        return self.follower_present
-
-    def loop_status(self) -> LoopStatus:
-        return self.loop
-
-    def latency_status(self) -> LatencyStatus:
-        return self.latency
 
     def line(self) -> str:
         lat, emg = self.latency, self.emg

@@ -36,7 +36,7 @@ from teleimpedance.runtime.apps.daemons.common import Recent, StatusWriter, ever
 from teleimpedance.runtime.apps.daemons.follower import CONTROL_MODES
 from teleimpedance.runtime.apps.daemons.master_authority import MasterAuthority
 from teleimpedance.runtime.apps.daemons.peer_mode import FollowerModeView
-from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus
+from teleimpedance.runtime.apps.daemons.status import LatencyStatus, LoopStatus, MasterDaemonStatus
 from teleimpedance.runtime.hal import DataGlove
 from teleimpedance.runtime.ports import Port
 from teleimpedance.runtime.task import FunctionTask
@@ -67,7 +67,7 @@ class MasterLatency(LatencyStatus):
 
 
 @dataclass(slots=True)
-class MasterStatus(DaemonStatus):
+class MasterStatus(MasterDaemonStatus):
     """The hand master's status (the JSON ``status`` event, the status line and the status message)."""
 
     wire_role: ClassVar[wire.Role] = wire.Role.MASTER
@@ -95,22 +95,6 @@ class MasterStatus(DaemonStatus):
     role: str = "master"
     device_problems: dict[str, Any] = field(default_factory=dict)
     status_skipped: int = 0
-
-    def as_dict(self) -> dict[str, Any]:
-        d = DaemonStatus.as_dict(self)
-        return {"role": d.pop("role"), **d}
-
-    def wire_mode(self) -> int:
-        return wire.MasterMode.RUNNING if self.mode == "running" else wire.MasterMode.ERROR
-
-    def peer_present(self) -> bool:
-        return self.follower_present
-
-    def loop_status(self) -> LoopStatus:
-        return self.loop
-
-    def latency_status(self) -> LatencyStatus:
-        return self.latency
 
     def line(self) -> str:
         lat = self.latency

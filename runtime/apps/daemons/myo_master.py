@@ -39,7 +39,7 @@ from teleimpedance.runtime.apps.daemons.base import Daemon
 from teleimpedance.runtime.apps.daemons.common import DaemonError, StatusWriter, every
 from teleimpedance.runtime.apps.daemons.master_authority import MasterAuthority
 from teleimpedance.runtime.apps.daemons.relearn_worker import ProcessRelearner
-from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus
+from teleimpedance.runtime.apps.daemons.status import LatencyStatus, LoopStatus, MasterDaemonStatus
 from teleimpedance.runtime.hal import EmgSensor
 from teleimpedance.runtime.ports import Mode, Port
 from teleimpedance.runtime.task import FunctionTask
@@ -104,7 +104,7 @@ def intent_message(intent: MyoIntent, source_ns: int) -> wire.MyoCommandMsg:
 
 
 @dataclass(slots=True)
-class MyoMasterStatus(DaemonStatus):
+class MyoMasterStatus(MasterDaemonStatus):
     """The myoelectric master's status (the JSON ``status`` event, the status line and the status message)."""
 
     wire_role: ClassVar[wire.Role] = wire.Role.MASTER
@@ -129,22 +129,6 @@ class MyoMasterStatus(DaemonStatus):
     device: str = "myoelectric"
     device_problems: dict[str, Any] = field(default_factory=dict)
     status_skipped: int = 0
-
-    def as_dict(self) -> dict[str, Any]:
-        d = DaemonStatus.as_dict(self)
-        return {"role": d.pop("role"), "device": d.pop("device"), **d}
-
-    def wire_mode(self) -> int:
-        return wire.MasterMode.RUNNING if self.mode == "running" else wire.MasterMode.ERROR
-
-    def peer_present(self) -> bool:
-        return self.follower_present
-
-    def loop_status(self) -> LoopStatus:
-        return self.loop
-
-    def latency_status(self) -> LatencyStatus:
-        return self.latency
 
     def line(self) -> str:
         rtt = "-" if self.latency.rtt_p50_ms is None else f"{self.latency.rtt_p50_ms:.2f}"

@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 from teleimpedance.runtime.apps.daemons.base import Daemon
 from teleimpedance.runtime.apps.daemons.common import DaemonError, Recent, StatusWriter, every
 from teleimpedance.runtime.apps.daemons.master_authority import MasterAuthority
-from teleimpedance.runtime.apps.daemons.status import DaemonStatus, LatencyStatus, LoopStatus
+from teleimpedance.runtime.apps.daemons.status import LatencyStatus, LoopStatus, MasterDaemonStatus
 from teleimpedance.runtime.hal import DeviceError, HandShape, SkeletonTracker
 from teleimpedance.runtime.ports import Mode
 from teleimpedance.runtime.task import FunctionTask
@@ -48,7 +48,7 @@ class SkeletonMasterLatency(LatencyStatus):
 
 
 @dataclass(slots=True)
-class SkeletonMasterStatus(DaemonStatus):
+class SkeletonMasterStatus(MasterDaemonStatus):
     wire_role: ClassVar[wire.Role] = wire.Role.MASTER
 
     rig: str
@@ -71,22 +71,6 @@ class SkeletonMasterStatus(DaemonStatus):
     device: str = "skeleton"
     device_problems: dict[str, Any] = field(default_factory=dict)
     status_skipped: int = 0
-
-    def as_dict(self) -> dict[str, Any]:
-        d = DaemonStatus.as_dict(self)
-        return {"role": d.pop("role"), "device": d.pop("device"), **d}
-
-    def wire_mode(self) -> int:
-        return wire.MasterMode.RUNNING if self.mode == "running" else wire.MasterMode.ERROR
-
-    def peer_present(self) -> bool:
-        return self.follower_present
-
-    def loop_status(self) -> LoopStatus:
-        return self.loop
-
-    def latency_status(self) -> LatencyStatus:
-        return self.latency
 
     def line(self) -> str:
         lat, tr, sw = self.latency, self.tracker, self.switch

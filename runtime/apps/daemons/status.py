@@ -217,3 +217,31 @@ class StatusReporter:
         text = self.out.event_text("status", s.as_dict()) if self.json_status else s.line()
         yield
         self.out.line(text)
+
+
+class MasterDaemonStatus(DaemonStatus):
+    """A master's status (every master kind): its ``mode`` ("running" or an error), whether the follower's token
+    is seen, its loop and latency; ``role`` (and ``device``) lead the JSON. Subclasses are dataclasses with those
+    fields."""
+
+    mode: str
+    follower_present: bool
+    loop: LoopStatus
+    latency: LatencyStatus
+
+    def as_dict(self) -> dict[str, Any]:
+        d = DaemonStatus.as_dict(self)
+        first = {k: d.pop(k) for k in ("role", "device") if k in d}
+        return {**first, **d}
+
+    def wire_mode(self) -> int:
+        return wire.MasterMode.RUNNING if self.mode == "running" else wire.MasterMode.ERROR
+
+    def peer_present(self) -> bool:
+        return self.follower_present
+
+    def loop_status(self) -> LoopStatus:
+        return self.loop
+
+    def latency_status(self) -> LatencyStatus:
+        return self.latency
