@@ -31,6 +31,37 @@ TAKEOVER_AFTER_S = 1.5  # the operator presses the button this long after the sk
 ABS_TOL, REL_TOL = 0.0015, 0.30
 
 
+#: The master limits each step to the speed × its task's measured period (between wake-ups); the command's stamp
+#: (source_ns) is taken later in the tick, by a varying delay on a loaded machine (2.1 ms seen in CI). A window
+#: of commands is timed by its two end stamps, so its allowed path has this slack once, however long it is.
+STAMP_SLACK_S = 0.010
+
+
+def speed_excess_m(positions: np.ndarray, stamps_s: np.ndarray, speed: float) -> float:
+    """The most any run of consecutive commands moved beyond ``speed`` × the time between its end stamps (m).
+
+    ``max over i < j of path(i..j) − speed·(t_j − t_i)``, in one pass: with D = cumulative path − speed·t, it is
+    the largest rise of D. A jump of d metres in one command gives at least d − speed·dt; stamp jitter of e
+    seconds at the two ends of a window gives at most 2·speed·e."""
+    if len(positions) < 2:
+        return 0.0
+    path = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))]
+    d = path - speed * (stamps_s - stamps_s[0])
+    return float(np.max(d - np.minimum.accumulate(d)))
+
+
+def test_speed_excess_passes_stamp_jitter_and_catches_a_jump():
+    t = np.arange(200) * 0.005
+    pos = np.c_[SPEED * t, np.zeros(200), np.zeros(200)]  # exactly at the limit
+    jittered = t + np.where(np.arange(200) == 50, -0.0021, 0.0)  # CI's case: one stamp 2.1 ms early
+    assert speed_excess_m(pos, jittered, SPEED) <= SPEED * STAMP_SLACK_S
+    assert speed_excess_m(pos, t, SPEED) == pytest.approx(0.0, abs=1e-12)
+    jump = pos.copy()
+    jump[100:, 0] += 0.01  # one command 1 cm ahead of the limit
+    assert speed_excess_m(jump, t, SPEED) == pytest.approx(0.01, abs=1e-9)
+    assert speed_excess_m(jump, t, SPEED) > SPEED * STAMP_SLACK_S
+
+
 def write_rig(tmp_path, start_s: float) -> str:
     fport, mport = free_port(), free_port()
     path = tmp_path / "rig.toml"
@@ -164,15 +195,12 @@ def test_the_daemons_play_a_skill_as_the_lockstep_replay_does_and_the_operator_t
     assert dist[reached] < 1e-4, "the skill never reached its end point"
     left = reached + int(np.argmax(dist[reached:] > 5e-4))
     blend = (tn >= tn[left - 1]) & (tn <= tn[left] + 0.4)
-    # (the master limits each step to the speed × its task's measured period; its stamp is taken a little later in
-    # the tick, so the two clocks differ by some jitter on a loaded machine: 2 ms of slack per command)
     steps = np.linalg.norm(np.diff(cn[blend], axis=0), axis=1)
     dts = np.diff(sn[blend])
-    assert (steps <= SPEED * (dts + 0.002)).all(), (steps / dts).max()
+    assert speed_excess_m(cn[blend], sn[blend], SPEED) <= SPEED * STAMP_SLACK_S, (steps / dts).max()
     assert np.median(steps / dts) == pytest.approx(SPEED, rel=0.1)
     before = (tn > start) & (tn < tn[left])  # while the skill played (slower than the limit): no jump either
-    steps = np.linalg.norm(np.diff(cn[before], axis=0), axis=1)
-    assert (steps <= SPEED * (np.diff(sn[before]) + 0.002)).all(), steps.max()
+    assert speed_excess_m(cn[before], sn[before], SPEED) <= SPEED * STAMP_SLACK_S
     ended = cmd[(t > start + skill.duration + 0.5) & (t < start + skill.duration + 1.0)]
     np.testing.assert_allclose(ended, np.broadcast_to(end, ended.shape), atol=1e-5)
     print(f"tracking mean |arm − command| (m): daemons {got.round(5).tolist()}, lockstep {want.round(5).tolist()}")
