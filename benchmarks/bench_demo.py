@@ -5,17 +5,24 @@
 
 Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same
 with ``--no-rt``; ``rt-align`` the shipped demo with ``[scheduler] phase_align = true`` (the follower's grid
-follows the commands' phase: what the alignment buys); ``--baseline TREE`` adds ``base``, another checkout's
-own ``.venv/bin/teleimpedance demo`` (e.g. main before a change), run in the same rounds. Each round runs every
-variant once, in turn, so drift in the machine's load spreads over all of them.
+follows the commands' phase: what the alignment buys); ``floor`` is no demo but the machine's own floor for a
+1 kHz loop: ``benchmarks/c_floor.c`` (``clock_nanosleep(TIMER_ABSTIME)`` and a busy load of ``--floor-load-us``,
+the follower's tick) at the follower's RT setting (SCHED_FIFO 80 on CPU 1, as deploy/demo.toml places it), for
+the same time, in the same rounds: its loop rate and overruns fill the follower's columns, so the demo's figures
+stand beside what a C loop gets on the same machine at the same moment; ``--baseline TREE`` adds ``base``,
+another checkout's own ``.venv/bin/teleimpedance demo`` (e.g. main before a change), run in the same rounds.
+Each round runs every variant once, in turn, so drift in the machine's load spreads over all of them.
 
 Per run, from the demo's own ``summary.json`` (runtime/apps/demo/report.py): follower and master overrun rate
 (overruns / ticks), loop rate (the base rate times the share of periods the scheduler ran: it skips the ones it
-could not), tick execution p99, one-way master → follower p50/p99 (pings) and command age p50/p99 (every command,
-on the follower); from ``/proc/<pid>/stat`` while it runs: the CPU share of each process (follower, master,
-recorder, the supervisor), utime + stime over the sampled window. The 1-minute load average is read before each
-run. Printed: per variant the median and [min–max] of each figure; ``--markdown`` writes that table for
-docs/benchmarks.md (with the date, the machine's CPUs and the load).
+could not), the follower's late wake-ups per minute (a whole period or more late: the OS ran it late, the
+scheduler's ``missed_deadlines``), tick execution p99, one-way master → follower p50/p99 (pings) and command age
+p50/p99 (every command, on the follower); from ``/proc/<pid>/stat`` while it runs: the CPU share of each process
+(follower, master, recorder, the supervisor), utime + stime over the sampled window; from ``/proc/stat``: the time
+the hypervisor ran something else on this VM's CPUs during the run (*steal*, ms per minute, all CPUs), which the
+guest sees as stalls it cannot prevent. The 1-minute load average is read before each run. Printed: per variant the
+median and [min–max] of each figure; ``--markdown`` writes that table for docs/benchmarks.md (with the date, the
+machine's CPUs and the load).
 """
 
 from __future__ import annotations
@@ -97,8 +104,10 @@ def _loop(summary: dict, side: str) -> dict:
     loop, tick = rows.get("_loop") or {}, rows.get("tick") or {}
     ticks, skipped = loop.get("ticks") or 0, loop.get("skipped_periods") or 0
     rate = tick.get("rate_hz") or 1000.0
+    minutes = (ticks + skipped) / rate / 60.0
     return {
         "overrun_pct": 100.0 * loop.get("overruns", 0) / ticks if ticks else None,
+        "missed_per_min": loop.get("missed_deadlines", 0) / minutes if ticks else None,
         "loop_hz": rate * ticks / (ticks + skipped) if ticks else None,
         "tick_p99_us": tick.get("exec_p99_us"),
     }
@@ -115,6 +124,7 @@ def figures(summary: dict, cpu: dict[int, float], supervisor: int) -> dict:
         "master_overrun_pct": m["overrun_pct"],
         "follower_loop_hz": f["loop_hz"],
         "master_loop_hz": m["loop_hz"],
+        "follower_missed_per_min": f["missed_per_min"],
         "follower_tick_p99_us": f["tick_p99_us"],
         "master_tick_p99_us": m["tick_p99_us"],
         "one_way_p50_ms": lat.get("one_way_p50"),
@@ -132,6 +142,7 @@ COLUMNS = [
     ("master_overrun_pct", "M overruns %", ".2f"),
     ("follower_loop_hz", "F loop Hz", ".1f"),
     ("master_loop_hz", "M loop Hz", ".1f"),
+    ("follower_missed_per_min", "F late wake-ups /min", ".0f"),
     ("follower_tick_p99_us", "F tick p99 µs", ".0f"),
     ("master_tick_p99_us", "M tick p99 µs", ".0f"),
     ("one_way_p50_ms", "one-way p50 ms", ".2f"),
@@ -142,6 +153,7 @@ COLUMNS = [
     ("cpu_master_pct", "CPU M %", ".0f"),
     ("cpu_recorder_pct", "CPU rec %", ".0f"),
     ("cpu_supervisor_pct", "CPU sup %", ".0f"),
+    ("steal_ms_per_min", "steal ms/min", ".0f"),
     ("load_1min", "load (1 min)", ".2f"),
 ]
 
@@ -181,7 +193,47 @@ def markdown(table: dict[str, dict[str, str]], args, loads: list[float]) -> str:
     return "\n".join(lines) + "\n"
 
 
-VARIANTS = ("rt", "no-rt", "rt-align")
+VARIANTS = ("rt", "no-rt", "rt-align", "floor")
+FLOOR_PRIORITY, FLOOR_CPU = 80, 1  # deploy/demo.toml: [rt.follower] sched_fifo_priority, "auto" on 2 CPUs
+
+
+def steal_ticks() -> int:
+    """The steal time of all CPUs so far (USER_HZ ticks): the 8th value of /proc/stat's ``cpu`` line."""
+    with open("/proc/stat") as fh:
+        fields = fh.readline().split()
+    return int(fields[8]) if len(fields) > 8 else 0
+
+
+def build_c_floor(out: Path) -> Path:
+    import shutil
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise SystemExit("the floor variant needs a C compiler (cc or gcc)")
+    out.mkdir(parents=True, exist_ok=True)
+    exe = out / "c_floor"
+    subprocess.run([cc, "-O2", "-o", str(exe), str(HERE / "c_floor.c")], check=True)
+    return exe
+
+
+def run_floor(exe: Path, seconds: float, load_us: float) -> dict:
+    """The C loop at the follower's RT setting; its figures under the follower's keys (the rest stay empty)."""
+    cpu = FLOOR_CPU if (os.cpu_count() or 1) > FLOOR_CPU else -1
+    res = subprocess.run(
+        [str(exe), "1000", f"{seconds:g}", f"{load_us:g}", str(FLOOR_PRIORITY), str(cpu)],
+        capture_output=True,
+        text=True,
+        timeout=seconds + 60,
+    )
+    if res.returncode != 0:
+        return {"ok": False, "error": res.stderr.strip()}
+    c = json.loads(res.stdout)
+    return {
+        "ok": bool(c["fifo"]),  # without SCHED_FIFO it is not the follower's setting
+        "follower_overrun_pct": 100.0 * c["overruns"] / c["cycles"],
+        "follower_loop_hz": c["loop_hz"],
+        "follower_missed_per_min": 60.0 * c["missed_deadlines"] / seconds,
+    }
 
 
 def rig_with_alignment(out: Path) -> Path:
@@ -227,7 +279,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=5, help="runs per variant (default 5)")
     ap.add_argument("--seconds", type=float, default=20.0, help="demo duration per run, s (default 20)")
-    ap.add_argument("--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-align (default rt,no-rt)")
+    ap.add_argument(
+        "--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-align, floor (default rt,no-rt)"
+    )
+    ap.add_argument(
+        "--floor-load-us", type=float, default=350.0, help="the floor variant's busy load per tick, µs (default 350)"
+    )
     ap.add_argument("--baseline", default=None, metavar="TREE", help="also run TREE/.venv/bin/teleimpedance demo")
     ap.add_argument("--out", default=None, help="folder for the runs (default runs/bench-demo-<time>)")
     ap.add_argument("--json", default=None, help="write every run's figures and the table to FILE")
@@ -235,12 +292,19 @@ def main() -> int:
     args = ap.parse_args()
     if args.runs < 1 or not 1.0 <= args.seconds <= 600.0:
         ap.error("--runs must be at least 1 and --seconds between 1 and 600")
+    if not 0.0 <= args.floor_load_us <= 900.0:
+        ap.error("--floor-load-us must lie in [0, 900] (a 1 ms period)")
     here_cli = str(Path(sys.executable).parent / "teleimpedance")
     out = Path(args.out or f"runs/bench-demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     commands: dict[str, tuple[list[str], Path]] = {}
+    floor_exe = None
     for v in [x.strip() for x in args.variants.split(",") if x.strip()]:
         if v not in VARIANTS:
             ap.error(f"unknown variant {v!r}: {', '.join(VARIANTS)}")
+        if v == "floor":
+            floor_exe = build_c_floor(out)
+            commands[v] = ([], HERE.parent)
+            continue
         extra = ["--no-rt"] if v == "no-rt" else []
         if v == "rt-align":
             extra = ["--rig", str(rig_with_alignment(out))]
@@ -259,8 +323,16 @@ def main() -> int:
             for v, (cmd, cwd) in commands.items():
                 load = os.getloadavg()[0]
                 progress.update(job, description=f"round {i + 1}/{args.runs}: {v} (load {load:.2f})")
-                summary, cpu, sup = run_once(cmd, out / f"{i:02d}-{v}", args.seconds, cwd)
-                row = {"variant": v, "round": i, "load_1min": load, **figures(summary, cpu, sup)}
+                steal0, t0 = steal_ticks(), time.monotonic()
+                if v == "floor":
+                    assert floor_exe is not None
+                    got = run_floor(floor_exe, args.seconds, args.floor_load_us)
+                else:
+                    summary, cpu, sup = run_once(cmd, out / f"{i:02d}-{v}", args.seconds, cwd)
+                    got = figures(summary, cpu, sup)
+                steal_ms = (steal_ticks() - steal0) * 1000.0 / CLK_TCK
+                row = {"variant": v, "round": i, "load_1min": load, **got}
+                row["steal_ms_per_min"] = steal_ms * 60.0 / max(time.monotonic() - t0, 1e-9)
                 runs.append(row)
                 progress.advance(job)
     table = aggregate(runs, list(commands))

@@ -1,6 +1,8 @@
 /* The OS floor for a periodic loop: clock_nanosleep(TIMER_ABSTIME) on CLOCK_MONOTONIC with a busy load.
  * usage: c_floor HZ SECONDS LOAD_US FIFO_PRIO CPU   (FIFO_PRIO 0 = leave the policy, CPU -1 = no pinning)
- * prints one JSON object: lateness percentiles in µs, cycles, overruns. */
+ * prints one JSON object: lateness percentiles in µs, cycles, overruns, the periods skipped after overruns (as
+ * the scheduler skips them), the loop rate that leaves (HZ × cycles / (cycles + skipped)), the wake-ups a whole
+ * period or more late (the scheduler's missed deadlines) and those over 5 ms: what no loop here can beat. */
 #define _GNU_SOURCE
 #include <sched.h>
 #include <stdint.h>
@@ -35,22 +37,31 @@ int main(int argc, char **argv) {
     int64_t period = (int64_t)(1e9 / hz + 0.5);
     long n = (long)(seconds * hz);
     int64_t *late = malloc(sizeof(int64_t) * n);
-    long overruns = 0;
+    long overruns = 0, skipped = 0, missed = 0, stalls5 = 0;
     int64_t start = now_ns(), deadline = start;
     for (long i = 0; i < n; i++) {
         struct timespec ts = {deadline / 1000000000LL, deadline % 1000000000LL};
         while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) != 0) {}
         int64_t wake = now_ns();
         late[i] = wake - deadline;
+        if (late[i] >= period) missed++;  /* the scheduler's missed_deadlines */
+        if (late[i] > 5000000) stalls5++;
         int64_t end = wake + (int64_t)(load_us * 1000);
         while (now_ns() < end) {}
         deadline += period;
         int64_t t = now_ns();
-        if (t >= deadline) { overruns++; deadline += ((t - deadline) / period + 1) * period; }
+        if (t >= deadline) {
+            int64_t k = (t - deadline) / period + 1;
+            overruns++;
+            skipped += k;
+            deadline += k * period;
+        }
     }
     qsort(late, n, sizeof(int64_t), cmp);
-    printf("{\"cycles\": %ld, \"fifo\": %s, \"overruns\": %ld, \"lateness_us\": {\"p50\": %.3f, \"p99\": %.3f, "
-           "\"p999\": %.3f, \"max\": %.3f}}\n", n, fifo_ok ? "true" : "false", overruns,
+    printf("{\"cycles\": %ld, \"fifo\": %s, \"overruns\": %ld, \"skipped_periods\": %ld, \"loop_hz\": %.3f, "
+           "\"missed_deadlines\": %ld, \"stalls_over_5ms\": %ld, \"lateness_us\": {\"p50\": %.3f, \"p99\": %.3f, "
+           "\"p999\": %.3f, \"max\": %.3f}}\n", n, fifo_ok ? "true" : "false", overruns, skipped,
+           hz * n / (double)(n + skipped), missed, stalls5,
            pct(late, n, 0.5), pct(late, n, 0.99), pct(late, n, 0.999), late[n - 1] / 1000.0);
     return 0;
 }

@@ -24,7 +24,7 @@ def summary() -> dict:
     def loop(ticks, overruns, skipped, p99):
         return {
             "tick": {"rate_hz": 1000.0, "exec_p99_us": p99},
-            "_loop": {"ticks": ticks, "overruns": overruns, "skipped_periods": skipped},
+            "_loop": {"ticks": ticks, "overruns": overruns, "skipped_periods": skipped, "missed_deadlines": 10},
         }
 
     return {
@@ -41,6 +41,7 @@ def test_figures_from_a_summary():
     assert f["follower_overrun_pct"] == pytest.approx(0.1) and f["master_overrun_pct"] == 0.0
     assert f["follower_loop_hz"] == pytest.approx(950.0) and f["master_loop_hz"] == 1000.0  # 1000 skipped of 20000
     assert (f["follower_tick_p99_us"], f["master_tick_p99_us"]) == (480.0, 250.0)
+    assert f["follower_missed_per_min"] == pytest.approx(30.0)  # 10 late wake-ups in 20 000 periods (20 s)
     assert (f["one_way_p50_ms"], f["command_age_p99_ms"]) == (0.3, 1.3)
     assert (f["cpu_follower_pct"], f["cpu_master_pct"], f["cpu_recorder_pct"], f["cpu_supervisor_pct"]) == (
         40.0,
@@ -94,3 +95,26 @@ def test_the_align_variant_is_the_shipped_demo_with_phase_alignment_on(tmp_path)
     assert changed == shipped  # nothing else differs
     assert load_rig(str(path)).scheduler.phase_align is True
     assert load_rig(str(REPO_ROOT / "deploy" / "demo.toml")).scheduler.phase_align is False  # the default
+
+
+def test_the_floor_variant_is_the_c_loop_with_its_own_loop_rate_and_stalls(tmp_path):
+    import shutil
+
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    exe = bench_demo.build_c_floor(tmp_path)
+    got = bench_demo.run_floor(exe, seconds=1.0, load_us=100.0)
+    # SCHED_FIFO needs root (CAP_SYS_NICE): without it the run is not the follower's setting, and says so
+    assert isinstance(got["ok"], bool)
+    assert 0.0 < got["follower_loop_hz"] <= 1000.0
+    assert 0.0 <= got["follower_overrun_pct"] <= 100.0
+    assert got["follower_missed_per_min"] >= 0.0
+    # a load longer than the period overruns every tick and skips the next period: at most one tick per 2 ms
+    slow = bench_demo.run_floor(exe, seconds=0.5, load_us=1500.0)
+    assert slow["follower_overrun_pct"] == 100.0 and slow["follower_loop_hz"] <= 500.0 + 1e-6
+
+
+def test_steal_is_read_from_proc_stat_and_never_decreases():
+    a = bench_demo.steal_ticks()
+    b = bench_demo.steal_ticks()
+    assert 0 <= a <= b
