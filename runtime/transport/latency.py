@@ -12,7 +12,12 @@ What must hold:
 - :class:`ClockSync` reports θ of the *minimum-RTT* exchange in a sliding window (NTP's clock filter: the
   fastest exchange is the least asymmetric one, so its offset has the smallest error, |error| ≤ δ_min / 2).
 - One-way estimates use that θ: forward ``t1 − t0 − θ``, backward ``t3 − t2 + θ``; the age of any received
-  message is ``recv − (send − θ_sender)``. On one host θ is ~0 and these are exact up to the poll delay.
+  message is ``recv − (send − θ_sender)``.
+- A responder that names the pinger's own clock domain (``PongMsg.clock_domain``, :mod:`.clock_domain`: the
+  same CLOCK_MONOTONIC) has θ = 0 exactly, and :class:`ClockSync` reports 0 (:attr:`ClockSync.shared`) while
+  the best exchange's estimate is within its bound of 0, which a genuine one always is. This matters: two loops
+  that poll once a tick make the two directions' waits add up to about one period, which the symmetric
+  estimate splits in half, so without it every one-way figure on one host reads about half a period.
 - Every histogram is a :class:`~teleimpedance.runtime.timing.TimingStat` (constant memory, safe on the loop).
 - A pong whose round trip is negative or longer than :data:`PLAUSIBLE_AGE_NS` (forged stamps) is counted in
   :attr:`Pinger.implausible` and changes nothing.
@@ -73,12 +78,24 @@ class _Exchange(NamedTuple):
     offset: int
     t3: int  # when the pong was taken (our clock): the drift allowance grows with the time between two
     key: int  # the ping it answered (-1: none) (to discard it if the ping turns out to have been answered twice)
+    shared: bool = False  # the responder named our clock domain
 
 
 class ClockSync:
     """Offset of a peer's clock from ours, from the minimum-RTT exchange of the last ``window`` agreeing ones."""
 
-    __slots__ = ("_held", "_samples", "count", "inconsistent", "offset_ns", "rtt_min_ns", "steps", "taken", "window")
+    __slots__ = (
+        "_held",
+        "_samples",
+        "count",
+        "inconsistent",
+        "offset_ns",
+        "rtt_min_ns",
+        "shared",
+        "steps",
+        "taken",
+        "window",
+    )
 
     def __init__(self, window: int = 64) -> None:
         if window < 1:
@@ -88,6 +105,7 @@ class ClockSync:
         self._held: list[_Exchange] = []  # consecutive exchanges that disagree with the estimate
         self.offset_ns = 0
         self.rtt_min_ns: int | None = None
+        self.shared = False  # the offset is 0 because the best exchange's responder reads our clock
         self.count = 0  # exchanges taken into the window
         self.inconsistent = 0  # exchanges held because they disagreed with the estimate
         self.steps = 0  # times a run of held exchanges replaced the estimate
@@ -105,12 +123,12 @@ class ClockSync:
         allowed = (a.rtt + b.rtt) / 2 + OFFSET_DRIFT * abs(a.t3 - b.t3) + OFFSET_SLACK_NS
         return abs(a.offset - b.offset) <= allowed
 
-    def add(self, t0: int, t1: int, t2: int, t3: int, key: int = -1) -> tuple[int, int]:
-        """Add one exchange (``key``: the ping it answers); returns its ``(rtt_ns, offset_ns)``. :attr:`taken`
-        says whether it entered the window."""
+    def add(self, t0: int, t1: int, t2: int, t3: int, key: int = -1, shared: bool = False) -> tuple[int, int]:
+        """Add one exchange (``key``: the ping it answers; ``shared``: its responder named our clock domain);
+        returns its ``(rtt_ns, offset_ns)``. :attr:`taken` says whether it entered the window."""
         rtt = (t3 - t0) - (t2 - t1)
         offset = ((t1 - t0) + (t2 - t3)) // 2
-        ex = _Exchange(rtt, offset, t3, key)
+        ex = _Exchange(rtt, offset, t3, key, shared)
         best = min(self._samples) if self._samples else None
         if best is None or self.agrees(ex, best):
             self._held.clear()  # the run of disagreeing exchanges is broken
@@ -147,6 +165,10 @@ class ClockSync:
         if self._samples:
             best = min(self._samples)  # smallest rtt (ties: smaller offset, deterministic)
             self.rtt_min_ns, self.offset_ns = best.rtt, best.offset
+            # one clock: the true offset is 0, which the estimate's bound contains for a genuine responder
+            self.shared = best.shared and abs(best.offset) <= best.rtt / 2 + OFFSET_SLACK_NS
+            if self.shared:
+                self.offset_ns = 0
         else:  # every exchange discarded: no estimate (offset_ns keeps the last one for reports)
             self.rtt_min_ns = None
 
@@ -163,8 +185,9 @@ class Pinger:
     its current command source), else the responder of the newest accepted pong.
     """
 
-    def __init__(self, source: int, window: int = 64, keep: int = 0) -> None:
+    def __init__(self, source: int, window: int = 64, keep: int = 0, clock_domain: int = 0) -> None:
         self.source = source
+        self.clock_domain = clock_domain  # ours (0: unknown, never shared)
         self.window = window
         self.syncs: dict[int, ClockSync] = {}
         self.last_pong_ns: dict[int, int] = {}
@@ -261,7 +284,8 @@ class Pinger:
             if len(self.syncs) >= 8:  # bounded: forget the responder heard from longest ago
                 self._forget(min(self.syncs, key=lambda r: self.last_pong_ns.get(r, -1)))
             sync = self.syncs[responder] = ClockSync(self.window)
-        rtt, _ = sync.add(t0, t1, t2, t3, key=pong.ping_seq)
+        shared = self.clock_domain != 0 and pong.clock_domain == self.clock_domain
+        rtt, _ = sync.add(t0, t1, t2, t3, key=pong.ping_seq, shared=shared)
         if not sync.taken:
             return None
         self.last_pong_ns[responder] = t3
@@ -276,10 +300,15 @@ class Pinger:
         return rtt
 
 
-def respond(ping_header: Header, recv_ns: int) -> PongMsg:
-    """The pong answering a ping taken from the ring at ``recv_ns`` (t1); its header send_ns will be t2."""
+def respond(ping_header: Header, recv_ns: int, clock_domain: int = 0) -> PongMsg:
+    """The pong answering a ping taken from the ring at ``recv_ns`` (t1), naming our ``clock_domain``; its
+    header send_ns will be t2."""
     return PongMsg(
-        ping_source=ping_header.source, ping_seq=ping_header.seq, ping_send_ns=ping_header.send_ns, ping_recv_ns=recv_ns
+        ping_source=ping_header.source,
+        ping_seq=ping_header.seq,
+        ping_send_ns=ping_header.send_ns,
+        ping_recv_ns=recv_ns,
+        clock_domain=clock_domain,
     )
 
 

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from . import keys
+from .clock_domain import clock_domain
 from .latency import ClockSync
 from .session import Inlet, Transport
 from .wire import PingMsg, PongMsg
@@ -33,7 +34,7 @@ PAPER_MEAN_MS = 4.56  # Hu et al. 2025, TCP/IP, "optimal network conditions"
 PAPER_MAX_MS = 8.58
 
 #: One measured ping: (t0 ping sent, t1 taken by the target, t2 pong sent, t3 pong received), ns.
-PongTimes = tuple[int, int, int, int]
+PongTimes = tuple[int, int, int, int, bool]  # t0, t1, t2, t3, and whether the responder shares our clock
 
 
 class ProbeError(RuntimeError):
@@ -190,7 +191,8 @@ def _take(inlet: Inlet, source: int, samples: dict[int, PongTimes]) -> None:
     for r in inlet.poll(limit=256):
         pong = r.msg
         if isinstance(pong, PongMsg) and pong.ping_source == source:  # the pong inlet decodes nothing else
-            samples[pong.ping_seq] = (pong.ping_send_ns, pong.ping_recv_ns, r.header.send_ns, r.recv_ns)
+            shared = pong.clock_domain != 0 and pong.clock_domain == clock_domain()
+            samples[pong.ping_seq] = (pong.ping_send_ns, pong.ping_recv_ns, r.header.send_ns, r.recv_ns, shared)
 
 
 def _report(
@@ -198,13 +200,13 @@ def _report(
 ) -> dict[str, Any]:
     sync = ClockSync(window=max(1, len(measured)))
     rtts = []
-    for t0, t1, t2, t3 in measured:
-        rtt, _ = sync.add(t0, t1, t2, t3)
+    for t0, t1, t2, t3, shared in measured:
+        rtt, _ = sync.add(t0, t1, t2, t3, shared=shared)
         rtts.append(rtt)
     theta = sync.offset_ns
-    forward = [t1 - t0 - theta for t0, t1, _, _ in measured]
-    backward = [t3 - t2 + theta for _, _, t2, t3 in measured]
-    hold = [t2 - t1 for _, t1, t2, _ in measured]
+    forward = [t1 - t0 - theta for t0, t1, _, _, _ in measured]
+    backward = [t3 - t2 + theta for _, _, t2, t3, _ in measured]
+    hold = [t2 - t1 for _, t1, t2, _, _ in measured]
     one_way = stats_ms(forward)
     paper: dict[str, float] = {"mean_ms": PAPER_MEAN_MS, "max_ms": PAPER_MAX_MS}
     out = {
@@ -220,6 +222,7 @@ def _report(
         "one_way_backward_ms": stats_ms(backward),
         "responder_hold_ms": stats_ms(hold),
         "clock_offset_ns": int(theta),
+        "clock_shared": sync.shared,  # the target reads our CLOCK_MONOTONIC: the offset is 0, not estimated
         "offset_error_bound_ns": None if not measured else sync.error_bound_ns(),
         "paper": paper,
     }

@@ -319,7 +319,12 @@ class PingMsg(Message, msg_type=MsgType.PING, name="ping"):
 
 class PongMsg(Message, msg_type=MsgType.PONG, name="pong"):
     ping_source: int = u32("", "the ping's source id (a pinger keeps only its own pongs)", kw_only=False)
-    reserved = pad("I")
+    clock_domain: int = u32(
+        "",
+        "the responder's clock domain (transport/clock_domain.py: boot id and time namespace; 0 unknown): a pinger "
+        "in the same domain reads the same CLOCK_MONOTONIC and takes the offset as 0 within the estimate's bound",
+        default=0,
+    )
     ping_seq: int = u64("", "the ping's seq", kw_only=False)
     ping_send_ns: int = u64("ns", "t0: the ping's send_ns (pinger clock)", kw_only=False)
     ping_recv_ns: int = u64("ns", "t1: when the responder took the ping (responder clock)", kw_only=False)

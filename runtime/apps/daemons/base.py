@@ -212,6 +212,9 @@ class Daemon(ABC):
             "one_way_backward": summary_ms(p.backward),
             **{name: summary_ms(h) for name, h in self._latency_histograms().items()},
             "offset_ns": p.sync.offset_ns,
+            # the peer reads our CLOCK_MONOTONIC: the offset is 0, not the symmetric estimate (clock_domain.py)
+            "clock_shared": p.sync.shared,
+            "offset_error_bound_ns": p.sync.error_bound_ns() if p.sync.valid else None,
         }
         # every payload each subscription took, by what became of it (decoded, dropped by reason, sequence)
         s["inlets"] = {i.key: i.snapshot() for i in self.t.inlets}

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from teleimpedance.runtime.apps.daemons.common import EventOut, Recent
 from teleimpedance.runtime.transport import keys, wire
+from teleimpedance.runtime.transport.clock_domain import clock_domain
 from teleimpedance.runtime.transport.latency import PLAUSIBLE_AGE_NS, Pinger, respond
 from teleimpedance.runtime.transport.presence import PresenceEvent
 from teleimpedance.runtime.transport.session import Inlet, Transport
@@ -45,7 +46,8 @@ class LinkService:
         self.status_out = t.outlet("status")
         t.announce()
         self.presence = t.presence()
-        self.pinger = Pinger(t.source)
+        self.clock_domain = clock_domain()
+        self.pinger = Pinger(t.source, clock_domain=self.clock_domain)
         self.rtt_recent = Recent(256)
         self.pings_unanswered = 0  # pings of others beyond PONGS_PER_TICK in one tick
         self._synced = synced
@@ -58,7 +60,7 @@ class LinkService:
             if r.header.source != source:
                 if budget:
                     budget -= 1
-                    self.pong_out.send(respond(r.header, r.recv_ns))
+                    self.pong_out.send(respond(r.header, r.recv_ns, self.clock_domain))
                 else:
                     self.pings_unanswered += 1
         pinger = self.pinger

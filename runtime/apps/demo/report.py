@@ -6,7 +6,9 @@
 ``[transport] ping_rate_hz`` (10 Hz in the demo: about 60 in 6 s, so p99 is in effect the maximum). The
 better-sampled one-way figure is ``command_age_*``: every hand command's age when the follower's loop took it
 (receive poll minus the master's send stamp, clock offset applied; 200 Hz), which includes the wait for the
-follower's next 1 ms tick. Both sides' full figures are kept under ``master`` and ``follower``.
+follower's next 1 ms tick. ``clock_shared`` says the offset those rest on is the exact 0 of one host (the peers
+named one clock domain: transport/clock_domain.py), not the symmetric estimate, which reads about half a tick
+for two polling loops. Both sides' full figures are kept under ``master`` and ``follower``.
 """
 
 from __future__ import annotations
@@ -120,6 +122,8 @@ def build_summary(
             "command_age_max": age.get("max"),
             "command_age_count": age.get("count", 0),
             "paper_tcp_ip": PAPER_MS,
+            # whether the one-way figures rest on the exact offset 0 (one host) or on the symmetric estimate
+            "clock_shared": ((master or {}).get("latency_ms") or {}).get("clock_shared"),
             "master": {
                 k: _strip_hist(v) for k, v in ((master or {}).get("latency_ms") or {}).items() if isinstance(v, dict)
             },

@@ -157,3 +157,71 @@ def test_an_offset_expires_when_its_responder_stops_answering():
     assert p.peer_offset(t3 + latency.OFFSET_MAX_AGE_NS) == 5_000_000
     assert p.peer_offset(t3 + latency.OFFSET_MAX_AGE_NS + 1) is None and p.expired == 1
     assert p.offset_for(40, t3 + latency.OFFSET_MAX_AGE_NS + 2) is None and p.expired == 1  # counted once
+
+
+# --- one clock (clock_domain): two polling loops bias the symmetric estimate by the difference of their waits ----
+
+
+def polled_exchange(t0: int, wait_f: int, wait_m: int, transport: int = 100 * US, hold: int = 20 * US):
+    """One host (θ = 0): the ping waits ``wait_f`` in the responder's ring for its next tick, the pong
+    ``wait_m`` in the pinger's (t1 and t3 are when the loops take them, not when they arrive)."""
+    t1 = t0 + transport + wait_f
+    t2 = t1 + hold
+    t3 = t2 + transport + wait_m
+    return t0, t1, t2, t3
+
+
+def test_two_polling_loops_on_one_clock_bias_the_estimate_and_a_shared_domain_removes_it():
+    # the follower takes a ping 0.2 ms after it arrives, the master its pong 0.6 ms after: 1 ms loops
+    plain, shared = latency.ClockSync(), latency.ClockSync()
+    for i in range(10):
+        ex = polled_exchange(i * 100_000_000, wait_f=200 * US, wait_m=600 * US)
+        plain.add(*ex)
+        shared.add(*ex, shared=True)
+    # the symmetric estimate splits the waits: θ = (0.2 − 0.6) / 2 ms, so forward reads (0.3 + 0.7) / 2 ms
+    assert plain.offset_ns == -200 * US and not plain.shared
+    t0, t1, _, _ = polled_exchange(0, wait_f=200 * US, wait_m=600 * US)
+    assert t1 - t0 - plain.offset_ns == 500 * US
+    # one clock: θ = 0 exactly, and forward is the true 0.1 ms transport + 0.2 ms wait
+    assert shared.offset_ns == 0 and shared.shared
+    assert t1 - t0 - shared.offset_ns == 300 * US
+    assert abs(plain.offset_ns) <= plain.error_bound_ns()  # the genuine estimate's bound contains 0
+
+
+def test_a_shared_claim_outside_the_estimates_bound_is_not_taken():
+    # a remote peer 5 ms ahead whose (forged) pongs name our clock domain: 0 is not within δ/2 of the estimate
+    sync = latency.ClockSync()
+    for i in range(5):
+        sync.add(*exchange(i * 1_000_000, theta=5_000_000, up=100 * US, hold=0, down=100 * US), shared=True)
+    assert sync.offset_ns == 5_000_000 and not sync.shared
+
+
+def test_the_pinger_takes_a_shared_clock_only_from_a_pong_naming_its_own_nonzero_domain():
+    def run(own: int, named: int) -> latency.Pinger:
+        p = latency.Pinger(source=11, clock_domain=own)
+        for i in range(5):
+            t0, t1, t2, t3 = polled_exchange(i * 100_000_000, wait_f=200 * US, wait_m=600 * US)
+            p.sent(i + 1, t0)
+            ping = wire.Header(1, wire.MsgType.PING, 11, i + 1, t0)
+            pong = latency.respond(ping, recv_ns=t1, clock_domain=named)
+            assert pong.clock_domain == named
+            assert p.on_pong(wire.Header(1, wire.MsgType.PONG, 99, i + 1, t2), pong, t3) is not None
+        return p
+
+    assert run(own=0xABCD, named=0xABCD).sync.shared
+    assert run(own=0xABCD, named=0xABCD).forward.snapshot().p50 == pytest.approx(300 * US, rel=0.02)
+    assert not run(own=0xABCD, named=0x1234).sync.shared  # another host
+    assert not run(own=0, named=0).sync.shared  # unknown on both sides never matches
+    assert run(own=0xABCD, named=0x1234).forward.snapshot().p50 == pytest.approx(500 * US, rel=0.02)
+
+
+def test_the_clock_domain_is_the_boot_and_the_time_namespace():
+    from teleimpedance.runtime.transport.clock_domain import clock_domain, domain_of
+
+    boot = "0b1e6a0c-1111-4b44-9a55-2d3a4e5f6a7b\n"
+    ns = "monotonic           0         0\nboottime            0         0\n"
+    assert domain_of(boot, ns) == domain_of(boot.strip(), " ".join(ns.split())) != 0
+    assert domain_of(boot, ns) != domain_of(boot.replace("1111", "2222"), ns)  # another boot
+    assert domain_of(boot, ns) != domain_of(boot, ns.replace("monotonic           0", "monotonic  3600"))
+    assert domain_of(None, ns) == 0 and domain_of("  \n", None) == 0  # unknown
+    assert clock_domain() == clock_domain() and 0 <= clock_domain() < 2**32
