@@ -26,6 +26,11 @@ What must hold:
 - ``stop()`` sends SIGINT and waits, SIGKILL once ``timeout`` has passed; ``kill()`` sends SIGKILL at once;
   leaving a ``with`` block stops a child that is still running. ``own_session`` starts the child in a session
   of its own, so a terminal's Ctrl-C reaches only the supervisor, which then stops it.
+- A child never outlives its supervisor: on Linux it asks the kernel for SIGINT when the thread that started
+  it ends (``PR_SET_PDEATHSIG``; the supervisor killed, even by SIGKILL), which is the orderly stop ``stop()``
+  sends, and a child whose parent is already gone when it starts exits with status 130. So a killed demo leaves
+  no daemon holding its ports. Start children from a thread that lives as long as they should (the main
+  thread, as every supervisor here does).
 """
 
 from __future__ import annotations
@@ -49,6 +54,9 @@ CHILD_MODULE = "teleimpedance.runtime.apps.launch"
 _TARGET = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
 EXIT_BAD_LAUNCH = 2
 EXIT_INTERRUPTED = 130
+#: The supervising process's pid, for the child to check it is still there once its death signal is armed.
+PARENT_ENV = "TELEIMPEDANCE_LAUNCH_PARENT"
+PR_SET_PDEATHSIG = 1
 
 
 def entry_point_name(entry: Callable | str) -> str:
@@ -100,7 +108,7 @@ class ChildProcess:
         self.name = name or self.target
         self.own_session = own_session
         self.argv = [python, "-m", CHILD_MODULE, self.target, self.arguments]
-        self.env = {**os.environ, **(env or {}), "PYTHONUNBUFFERED": "1"}
+        self.env = {**os.environ, **(env or {}), "PYTHONUNBUFFERED": "1", PARENT_ENV: str(os.getpid())}
         self.proc: subprocess.Popen | None = None
         self.events: list[dict] = []
         self.other_lines: list[str] = []
@@ -319,10 +327,27 @@ def _exit_status(target: str, result: object) -> int:
     return 1
 
 
+def _stop_with_parent() -> bool:
+    """Arm SIGINT for when the supervisor goes (Linux); whether it is still there (``False``: it went first)."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent or not sys.platform.startswith("linux"):
+        return True
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGINT))
+    return os.getppid() == int(parent)  # checked after arming: a parent that died before is seen here
+
+
 def child_main(argv: list[str]) -> int:
     """What the child runs: ``argv`` is ``[MODULE:FUNCTION, ARGUMENTS_JSON]``. Returns the exit status."""
     from teleimpedance.runtime.apps.usage import UsageError
 
+    try:
+        if not _stop_with_parent():
+            print("launch: the supervising process is gone: not starting", file=sys.stderr)
+            return EXIT_INTERRUPTED
+    except KeyboardInterrupt:  # the parent went while arming
+        return EXIT_INTERRUPTED
     if len(argv) != 2:
         print(f"launch: error: usage: python -m {CHILD_MODULE} MODULE:FUNCTION ARGUMENTS_JSON", file=sys.stderr)
         return EXIT_BAD_LAUNCH

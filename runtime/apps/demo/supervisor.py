@@ -10,7 +10,8 @@ supervisor, which then stops them with SIGINT: the master first (it releases the
 (the hand goes to its safe state and publishes a last state, mode ``safe``, reason ``stopping``), both print
 their summaries; then the recorder, which keeps recording until both daemons' links have closed (its
 ``linger_s``), so the shutdown is in the MCAP file. The report is written whatever way the run ended; a
-second Ctrl-C during the shutdown is ignored.
+second Ctrl-C during the shutdown is ignored. SIGTERM (``kill``) stops the demo as Ctrl-C does; if the
+supervisor is killed outright (SIGKILL), each child gets SIGINT from the kernel (launch.py) and stops itself.
 
 What must hold: :func:`run_demo` always returns a summary dict (``ok`` false with ``error`` when something did
 not start; a child that exited says so, with its status and its last stderr lines) and writes
@@ -20,12 +21,15 @@ not start; a child that exited says so, with its status and its last stderr line
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import ParamSpec, TypeVar
 
 from rich.console import Console
 from rich.live import Live
@@ -94,6 +98,32 @@ def _stop_viewer(viewer: ChildProcess) -> dict:
     return {"error": f"the viewer exited with status {rc} without its summary: {tail}"}
 
 
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _sigterm_interrupting(fn: Callable[P, R]) -> Callable[P, R]:
+    """While ``fn`` runs (in the main thread), SIGTERM (``kill``, a service manager's stop) stops the demo as
+    Ctrl-C does: the daemons stopped in order, then the report."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        if threading.current_thread() is not threading.main_thread():
+            return fn(*args, **kwargs)
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    return wrapper
+
+
+@_sigterm_interrupting
 def run_demo(
     rig_path: str,
     run_dir: Path,
@@ -185,7 +215,7 @@ def run_demo(
         error = str(exc)
     finally:
         elapsed = time.monotonic() - started
-        with _sigint_ignored():  # a second Ctrl-C must not cut the shutdown short
+        with _stop_signals_ignored():  # a second Ctrl-C or kill must not cut the shutdown short
             # daemons first, so their shutdown (the follower's last ``safe``/``stopping`` state) is recorded
             rc_master = master.stop() if master.proc is not None else None
             rc_follower = follower.stop() if follower.proc is not None else None
@@ -223,15 +253,17 @@ def run_demo(
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
+def _stop_signals_ignored():
+    """SIGINT and SIGTERM ignored: a second Ctrl-C or ``kill`` must not cut the shutdown short."""
     if threading.current_thread() is not threading.main_thread():
         yield  # signal handlers belong to the main thread
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def wait_started(p: DaemonProcess, timeout: float = START_TIMEOUT_S) -> dict:

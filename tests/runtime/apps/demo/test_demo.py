@@ -146,8 +146,9 @@ def test_demo_headless_writes_recording_plots_and_summary(tmp_path, rig):
     assert_children_gone(summary)
 
 
-def test_ctrl_c_stops_both_daemons_and_still_writes_the_report(tmp_path, rig):
-    run = tmp_path / "run"
+def start_demo_until_active(rig: Path, run: Path) -> tuple[subprocess.Popen, list[str], threading.Event]:
+    """``teleimpedance demo`` as a user starts it, its stdout read on a thread; the event is set once the
+    follower reports active."""
     proc = subprocess.Popen(
         [*CLI, "demo", "--headless", "--duration", "120", "--rig", str(rig), "--out", str(run)],
         stdout=subprocess.PIPE,
@@ -163,18 +164,60 @@ def test_ctrl_c_stops_both_daemons_and_still_writes_the_report(tmp_path, rig):
             if line.startswith("[") and "follower active" in line:
                 running.set()
 
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
+    threading.Thread(target=read, daemon=True).start()
+    return proc, lines, running
+
+
+def children_of(pid: int) -> list[int]:
+    """Every descendant of ``pid`` (from /proc), nearest first."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop(0)
+        try:
+            kids = [int(x) for x in Path(f"/proc/{p}/task/{p}/children").read_text().split()]
+        except OSError:
+            kids = []
+        out += kids
+        todo += kids
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_supervisor_killed_outright_leaves_no_daemon_holding_the_ports(tmp_path, rig):
+    from teleimpedance.runtime.apps.config import load_rig
+    from teleimpedance.runtime.apps.demo.ports import check_listen_ports
+
+    proc, lines, running = start_demo_until_active(rig, tmp_path / "run")
+    try:
+        assert running.wait(120), "".join(lines)[-3000:]
+        kids = children_of(proc.pid)
+        assert len(kids) >= 3  # follower (and its physics process), master, recorder
+        proc.kill()  # SIGKILL: no handler runs in the supervisor
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    end = time.monotonic() + 30
+    while not all(gone(p) for p in kids) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert [p for p in kids if not gone(p)] == []
+    check_listen_ports(load_rig(rig), rig)  # a new demo could start on the same ports (raises if taken)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_stops_both_daemons_and_still_writes_the_report(tmp_path, rig, sig):
+    run = tmp_path / "run"
+    proc, lines, running = start_demo_until_active(rig, run)
     try:
         assert running.wait(120), "".join(lines)[-3000:] + proc.stderr.read()[-3000:]
         t_sigint = time.monotonic()
-        proc.send_signal(signal.SIGINT)  # what a terminal's Ctrl-C sends the supervisor
+        proc.send_signal(sig)  # what a terminal's Ctrl-C sends the supervisor, or `kill PID`
         rc = proc.wait(timeout=90)
     finally:
         if proc.poll() is None:
             proc.kill()
     stop_s = time.monotonic() - t_sigint
-    reader.join(10)
+    time.sleep(0.2)  # the reader thread takes the last lines
     out = "".join(lines)
     assert rc == 0, out[-3000:] + proc.stderr.read()[-3000:]
     assert "interrupted: stopping the daemons and writing the report" in out

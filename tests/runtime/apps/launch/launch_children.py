@@ -66,3 +66,14 @@ def ignores_sigint() -> int:
     print(json.dumps({"event": "ready"}), flush=True)
     while True:
         time.sleep(0.05)
+
+
+def supervises_one() -> int:
+    """A supervisor: starts ``until_sigint`` as its own child, prints that child's pid, then waits to be killed."""
+    from teleimpedance.runtime.apps.launch import ChildProcess
+
+    c = ChildProcess(until_sigint, env={"PYTHONPATH": os.environ.get("PYTHONPATH", "")}).start()
+    ready = c.wait_for(lambda e: e.get("event") == "ready", timeout=30)
+    print(json.dumps({"event": "child", "pid": ready["pid"]}), flush=True)
+    while True:
+        time.sleep(0.05)

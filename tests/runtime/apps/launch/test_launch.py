@@ -211,3 +211,41 @@ def test_what_cannot_be_launched_is_a_typed_error_here_before_any_process_starts
     assert c.stop() is None and c.returncode is None
     with pytest.raises(RuntimeError, match="not started"):
         c.wait_for(lambda e: True)
+
+
+def _gone(pid: int, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        # a zombie still answers kill(0): it has exited, only its (dead) parent's reaper is missing
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                return True
+        except OSError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_child_stops_when_its_supervisor_is_killed_outright():
+    # supervisor → grandchild; SIGKILL the supervisor: the grandchild gets SIGINT from the kernel and stops
+    with child(launch_children.supervises_one) as sup:
+        pid = sup.wait_for(lambda e: e.get("event") == "child", timeout=60)["pid"]
+        assert not _gone(pid, 0.5)  # running while its supervisor is
+        sup.kill()
+        assert _gone(pid, 15), f"pid {pid} outlived its SIGKILLed supervisor"
+
+
+def test_a_child_whose_supervisor_is_already_gone_does_not_start():
+    # told a parent pid that is not its parent: as if the supervisor had died before the child armed its signal
+    target = entry_point_name(launch_children.until_sigint)
+    env = {**os.environ, **ENV, "TELEIMPEDANCE_LAUNCH_PARENT": "1"}
+    res = subprocess.run(
+        [sys.executable, "-m", CHILD_MODULE, target, "{}"], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert res.returncode == 130 and res.stdout == ""
+    assert res.stderr.strip() == "launch: the supervising process is gone: not starting"
