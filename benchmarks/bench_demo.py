@@ -4,8 +4,8 @@
         [--baseline TREE] [--out runs/bench-demo-<time>] [--json FILE] [--markdown FILE]
 
 Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same
-with ``--no-rt``; ``rt-align`` the shipped demo with ``[scheduler] phase_align = true`` (the follower's grid
-follows the commands' phase: what the alignment buys); ``floor`` is no demo but the machine's own floor for a
+with ``--no-rt``; ``rt-noalign`` the shipped demo with ``[scheduler] phase_align = false`` (the follower's grid
+stays where it started instead of following the commands' phase: what the alignment buys); ``floor`` is no demo but the machine's own floor for a
 1 kHz loop: ``benchmarks/c_floor.c`` (``clock_nanosleep(TIMER_ABSTIME)`` and a busy load of ``--floor-load-us``,
 the follower's tick) at the follower's RT setting (SCHED_FIFO 80 on CPU 1, as deploy/demo.toml places it), for
 the same time, in the same rounds: its loop rate and overruns fill the follower's columns, so the demo's figures
@@ -193,7 +193,7 @@ def markdown(table: dict[str, dict[str, str]], args, loads: list[float]) -> str:
     return "\n".join(lines) + "\n"
 
 
-VARIANTS = ("rt", "no-rt", "rt-align", "floor")
+VARIANTS = ("rt", "no-rt", "rt-noalign", "floor")
 FLOOR_PRIORITY, FLOOR_CPU = 80, 1  # deploy/demo.toml: [rt.follower] sched_fifo_priority, "auto" on 2 CPUs
 
 
@@ -236,8 +236,8 @@ def run_floor(exe: Path, seconds: float, load_us: float) -> dict:
     }
 
 
-def rig_with_alignment(out: Path) -> Path:
-    """deploy/demo.toml with ``[scheduler] phase_align = true``, written into ``out`` (the file names no other
+def rig_without_alignment(out: Path) -> Path:
+    """deploy/demo.toml with ``[scheduler] phase_align = false``, written into ``out`` (the file names no other
     file, so it runs from there)."""
     import tomllib
 
@@ -245,10 +245,10 @@ def rig_with_alignment(out: Path) -> Path:
     assert "phase_align" not in text, "deploy/demo.toml sets phase_align: edit it here instead of adding it"
     marker = "[scheduler]\n"
     assert marker in text
-    text = text.replace(marker, marker + "phase_align = true\n", 1)
-    assert tomllib.loads(text)["scheduler"]["phase_align"] is True
+    text = text.replace(marker, marker + "phase_align = false\n", 1)
+    assert tomllib.loads(text)["scheduler"]["phase_align"] is False
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "demo-align.toml"
+    path = out / "demo-noalign.toml"
     path.write_text(text)
     return path
 
@@ -280,7 +280,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=5, help="runs per variant (default 5)")
     ap.add_argument("--seconds", type=float, default=20.0, help="demo duration per run, s (default 20)")
     ap.add_argument(
-        "--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-align, floor (default rt,no-rt)"
+        "--variants", default="rt,no-rt", help="comma-separated: rt, no-rt, rt-noalign, floor (default rt,no-rt)"
     )
     ap.add_argument(
         "--floor-load-us", type=float, default=350.0, help="the floor variant's busy load per tick, µs (default 350)"
@@ -306,8 +306,8 @@ def main() -> int:
             commands[v] = ([], HERE.parent)
             continue
         extra = ["--no-rt"] if v == "no-rt" else []
-        if v == "rt-align":
-            extra = ["--rig", str(rig_with_alignment(out))]
+        if v == "rt-noalign":
+            extra = ["--rig", str(rig_without_alignment(out))]
         commands[v] = ([here_cli, *extra], HERE.parent)
     if args.baseline:
         tree = Path(args.baseline).resolve()

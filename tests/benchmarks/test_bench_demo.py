@@ -83,18 +83,18 @@ def test_every_per_task_benchmark_reports_the_cold_figure_through_the_shared_hel
         assert "runtime.apps.hot_cold import" in path.read_text(), f"{path.name} reports no cold figure"
 
 
-def test_the_align_variant_is_the_shipped_demo_with_phase_alignment_on(tmp_path):
+def test_the_noalign_variant_is_the_shipped_demo_with_phase_alignment_off(tmp_path):
     import tomllib
 
     from teleimpedance.runtime.apps.config import load_rig
 
-    path = bench_demo.rig_with_alignment(tmp_path)
+    path = bench_demo.rig_without_alignment(tmp_path)
     shipped = tomllib.loads((REPO_ROOT / "deploy" / "demo.toml").read_text())
     changed = tomllib.loads(path.read_text())
-    assert changed["scheduler"].pop("phase_align") is True
+    assert changed["scheduler"].pop("phase_align") is False
     assert changed == shipped  # nothing else differs
-    assert load_rig(str(path)).scheduler.phase_align is True
-    assert load_rig(str(REPO_ROOT / "deploy" / "demo.toml")).scheduler.phase_align is False  # the default
+    assert load_rig(str(path)).scheduler.phase_align is False
+    assert load_rig(str(REPO_ROOT / "deploy" / "demo.toml")).scheduler.phase_align is True  # the default
 
 
 def test_the_floor_variant_is_the_c_loop_with_its_own_loop_rate_and_stalls(tmp_path):

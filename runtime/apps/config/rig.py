@@ -71,10 +71,11 @@ class SchedulerConfig(Section):
     warn_execution_us: float = Field(300.0, gt=0, description="Tick execution p99 above this is reported as a warning.")
     status_hz: float = Field(2.0, ge=0.1, le=50, description="Rate of the status line printed by daemons.")
     phase_align: bool = Field(
-        False,
+        True,
         description="Followers move their tick grid (a few µs a tick) so commands arrive just before a tick "
-        "instead of waiting up to a period (docs/scheduler.md); real clock only. Off by default: on the demo it "
-        "measured no better (docs/benchmarks.md).",
+        "instead of waiting up to a period (docs/scheduler.md); real clock only. On the demo it takes the "
+        "one-way p50 from 0.43 to 0.30 ms and makes it independent of the start-up phase, for 2 % of commands "
+        "one tick later by design (docs/benchmarks.md).",
     )
 
 
