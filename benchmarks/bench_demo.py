@@ -3,15 +3,16 @@
     .venv/bin/python benchmarks/bench_demo.py [--runs 5] [--seconds 20] [--variants rt,no-rt]
         [--baseline TREE] [--out runs/bench-demo-<time>] [--json FILE] [--markdown FILE]
 
-Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same
-with ``--no-rt``; ``rt-noalign`` the shipped demo with ``[scheduler] phase_align = false`` (the follower's grid
-stays where it started instead of following the commands' phase: what the alignment buys); ``floor`` is no demo but the machine's own floor for a
-1 kHz loop: ``benchmarks/c_floor.c`` (``clock_nanosleep(TIMER_ABSTIME)`` and a busy load of ``--floor-load-us``,
-the follower's tick) at the follower's RT setting (SCHED_FIFO 80 on CPU 1, as deploy/demo.toml places it), for
-the same time, in the same rounds: its loop rate and overruns fill the follower's columns, so the demo's figures
-stand beside what a C loop gets on the same machine at the same moment; ``--baseline TREE`` adds ``base``,
-another checkout's own ``.venv/bin/teleimpedance demo`` (e.g. main before a change), run in the same rounds.
-Each round runs every variant once, in turn, so drift in the machine's load spreads over all of them.
+Variants: ``rt`` is the demo as shipped (deploy/demo.toml's per-role ``[rt]``: docs/rt.md); ``no-rt`` the same with
+``--no-rt``; ``rt-noalign`` the shipped demo with ``[scheduler] phase_align = false`` (the follower's grid stays
+where it started instead of following the commands' phase: what the alignment buys); ``floor`` is no demo but the
+machine's own floor for a 1 kHz loop: ``benchmarks/c_floor.c`` (``clock_nanosleep(TIMER_ABSTIME)`` and a busy load
+of ``--floor-load-us``, the follower's tick) at the follower's RT setting (SCHED_FIFO 80 on CPU 1, as
+deploy/demo.toml places it), for the same time, in the same rounds: its loop rate and overruns fill the follower's
+columns, so the demo's figures stand beside what a C loop gets on the same machine at the same moment; ``--baseline
+TREE`` adds ``base``, another checkout's own ``.venv/bin/teleimpedance demo`` (e.g. main before a change), run in
+the same rounds. Each round runs every variant once, in turn, so drift in the machine's load spreads over all of
+them.
 
 Per run, from the demo's own ``summary.json`` (runtime/apps/demo/report.py): follower and master overrun rate
 (overruns / ticks), loop rate (the base rate times the share of periods the scheduler ran: it skips the ones it
