@@ -182,7 +182,8 @@ class Pinger:
     responder.
 
     ``sync`` is the :class:`ClockSync` of the *peer*: the responder set with :meth:`set_peer` (a follower sets
-    its current command source), else the responder of the newest accepted pong.
+    its current command source, which its watchdog chose) or :meth:`adopt_peer` (a master, the source of the
+    follower's states, once it has answered a ping), else the responder of the newest accepted pong.
     """
 
     def __init__(self, source: int, window: int = 64, keep: int = 0, clock_domain: int = 0) -> None:
@@ -219,6 +220,20 @@ class Pinger:
 
     def set_peer(self, source: int | None) -> None:
         self.peer = source
+
+    def adopt_peer(self, source: int, now_ns: int) -> bool:
+        """Make ``source`` the peer if it has answered our pings (its offset is known); whether it is the peer.
+
+        For streams any node can publish on (the master's view of the follower's states): a forged message from
+        a source that never answered a ping must not become the peer, or the offset every age check uses would
+        turn unknown and those checks would stop (a forged state did that, then a forged feedback with a
+        584-year stamp was taken)."""
+        if source == self.peer:
+            return True
+        if self.offset_for(source, now_ns) is None:
+            return False
+        self.peer = source
+        return True
 
     @property
     def sync(self) -> ClockSync:

@@ -174,8 +174,8 @@ class MasterDaemon(Daemon):
         offset = self.link.pinger.sync.offset_ns  # follower clock − master clock
         for r in self.state_in.poll():
             msg = r.msg
-            if r.order.accepted:  # the follower's clock offset is that of the source of its states
-                self.link.pinger.set_peer(r.header.source)
+            if r.order.accepted:  # the follower's clock offset is that of the source of its states, once it pongs
+                self.link.pinger.adopt_peer(r.header.source, now)
             self.state_age.record(r.age_ns)
             self.follower_state = msg
             if msg.cmd_source_ns >= self.start_ns:  # one of our commands (not a previous master's)

@@ -225,3 +225,16 @@ def test_the_clock_domain_is_the_boot_and_the_time_namespace():
     assert domain_of(boot, ns) != domain_of(boot, ns.replace("monotonic           0", "monotonic  3600"))
     assert domain_of(None, ns) == 0 and domain_of("  \n", None) == 0  # unknown
     assert clock_domain() == clock_domain() and 0 <= clock_domain() < 2**32
+
+
+def test_a_state_source_that_never_answered_a_ping_does_not_become_the_peer():
+    # the master follows the source of the follower's states; a forger's state must not switch its offset away
+    p = latency.Pinger(source=11)
+    t0, t1, t2, t3 = exchange(1_000_000, theta=2_000_000, up=100 * US, hold=0, down=100 * US)
+    p.sent(1, t0)
+    assert p.on_pong(wire.Header(1, wire.MsgType.PONG, 99, 1, t2), wire.PongMsg(11, 1, t0, t1), t3) is not None
+    assert p.adopt_peer(99, t3) and p.peer == 99 and p.peer_offset(t3) == 2_000_000
+    assert not p.adopt_peer(54321, t3)  # never answered a ping: refused
+    assert p.peer == 99 and p.peer_offset(t3) == 2_000_000  # the offset the age checks use is still known
+    p.set_peer(54321)  # what the master did before: the offset became unknown, suspending every age check
+    assert p.peer_offset(t3) is None

@@ -9,6 +9,7 @@ import textwrap
 import time
 
 import numpy as np
+import zenoh
 
 from teleimpedance.runtime.apps.daemons.process import DaemonProcess
 from teleimpedance.runtime.transport import wire
@@ -161,7 +162,11 @@ def test_bad_payloads_are_counted_and_control_continues(tmp_path):
         receiver = {"master": "follower", "follower": "master"}  # publisher role of a key → who subscribes
         expected_absurd = {}
         try:
-            pubs = {k: attacker.session.declare_publisher(k) for k in keys}
+            # BLOCK: the counts below are exact, so the attacker's own session must not drop a payload when its
+            # queue is full on a loaded machine (DROP, zenoh's default, lost 1 of 24 under two CPU hogs)
+            pubs = {
+                k: attacker.session.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK) for k in keys
+            }
             time.sleep(0.5)
             for _ in range(5):
                 for k, t in keys.items():
@@ -194,7 +199,16 @@ def test_bad_payloads_are_counted_and_control_continues(tmp_path):
         fs = follower.wait_for(
             lambda e: settled(e, [k for k in keys if "/master/" in k]) and e["commands"]["foreign"] >= 1, timeout=10
         )
-        ms = master.wait_for(lambda e: settled(e, [k for k in keys if "/follower/" in k]), timeout=10)
+        try:
+            ms = master.wait_for(lambda e: settled(e, [k for k in keys if "/follower/" in k]), timeout=10)
+        except TimeoutError:
+            last = [e for e in master.events if e.get("event") == "status"][-1]
+            master.stop()  # its summary has every inlet's drops by reason
+            inlets = (master.summary or {}).get("inlets", {})
+            drops = {k: v.get("dropped") for k, v in inlets.items()}
+            raise AssertionError(
+                f"the master never counted every forged payload: {last['bad_payloads']}, {drops}"
+            ) from None
         received_then = fs["commands"]["received"]
         later = follower.wait_for(
             lambda e: e.get("event") == "status" and e["commands"]["received"] > received_then + 50, timeout=10
