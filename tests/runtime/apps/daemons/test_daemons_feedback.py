@@ -285,7 +285,9 @@ def test_a_failing_glove_stops_the_commands():
 
         def step(self, now, period_s):
             if t_fail["at"] is None and len(fake.got) >= 40:
-                t_fail["at"], t_fail["sent"] = now, daemon.cmd_out.sent
+                # the clock now, not the tick's start: the glove task may have sent a command earlier in this
+                # same tick, stamped after the tick began (a loaded machine lines the two up)
+                t_fail["at"], t_fail["sent"] = time.monotonic_ns(), daemon.cmd_out.sent
 
     sched.add_task(Unplug())
     try:
