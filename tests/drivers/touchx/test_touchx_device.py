@@ -43,8 +43,16 @@ def touchx(lib, stub):
     dev.finalize()
 
 
-def fresh(dev: TouchX, stub: HdStubControl, ticks: int = 3):
+def fresh(dev: TouchX, stub: HdStubControl, ticks: int = 3, timeout_s: float = 5.0):
+    """A reading taken after ``ticks`` more servo ticks and once the host has published a state: the host writes
+    its state after the stub's tick, so on a paused machine the stub's count can lead the first state."""
     stub.wait_ticks(ticks)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        got = dev._layout.state.read()
+        if got is not None and got[1][0] != 0:  # tick 0: nothing published yet
+            break
+        time.sleep(0.001)
     return dev.read()
 
 
@@ -207,9 +215,13 @@ def test_killed_host_becomes_unavailable(touchx, stub):
     fresh(touchx, stub)
     os.kill(touchx._layout.host_pid, signal.SIGKILL)
     touchx._proc.wait(timeout=5)
-    time.sleep(0.5)
+    # the host may have published one more tick between the read above and the kill: that one is still new, so
+    # the read that follows it returns it; every read after that finds no tick for longer than the stale timeout
+    deadline = time.monotonic() + 5.0
     with pytest.raises(DeviceUnavailable, match="device host exited"):
-        touchx.read()
+        while time.monotonic() < deadline:
+            time.sleep(0.5)
+            touchx.read()
 
 
 def _command_behind_the_hal(dev: TouchX, fx: float, fy: float, fz: float) -> None:
