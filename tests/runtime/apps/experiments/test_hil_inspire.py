@@ -123,6 +123,9 @@ def test_follower_daemon_runs_the_hil_rig_against_the_emulator(tmp_path):
                         and e["mode"] == "active"
                         and e["hand"]["identified"]
                         and any(e["hand"]["contact"])
+                        # and the force, in the same status: one status in a clean-clone run read contact and
+                        # identified with 0 N on every finger (why the fields disagree there is not known yet)
+                        and max(e["hand"]["forces_n"][:5]) > 0.15
                     ),
                     timeout=30,
                 )
