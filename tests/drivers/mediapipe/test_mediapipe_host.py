@@ -108,7 +108,9 @@ def test_frames_from_a_virtual_camera_reach_the_loop_through_the_ring(video):
         assert f.tracking[JOINT["ShoulderLeft"]] != TrackingState.NOT_TRACKED
         assert 0.25 < np.linalg.norm(f.joints[JOINT["ShoulderLeft"]] - f.joints[JOINT["ShoulderRight"]]) < 0.45
         assert f.hand_states == (HandShape.NOT_TRACKED, HandShape.NOT_TRACKED)
-    assert np.median(read_ns) < 200_000  # a read copies one slot: it does not wait for the host
+    # a read copies one slot: it does not wait for the host (a wait is a frame, 50 ms at 20 frames/s). Cold reads
+    # beside MediaPipe's inference on the other core have a median near 0.2 ms on this VM (0.21 ms in one CI run)
+    assert np.median(read_ns) < 2_000_000
     assert status["host_state"] == "streaming" and status["camera_frames"] >= len(frames)
     assert status["size"] == (512, 512)
     fps = (len(frames) - 1) / ((stamps[-1] - stamps[0]) / 1e9)
